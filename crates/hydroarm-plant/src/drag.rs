@@ -1,0 +1,108 @@
+//! Closed-form strip-theory drag integrals (MODEL.md §1.3, paper eqs. 3–9).
+//!
+//! Link 2's normal velocity is linear along the link, `v(s) = a + b s`. The drag
+//! torques need `I_k = ∫₀ᴸ s^k |v(s)| v(s) ds` for `k = 0, 1`. Where `v` keeps its
+//! sign on `[0, L]` the integrand is `±s^k (a + b s)²`, a polynomial. Where `v`
+//! changes sign at `s* = −a/b ∈ (0, L)` the interval is split there; writing
+//! `w = s − s*`, `v = b w` and the two pieces add up to the single expression
+//! `|b| b [ s*^k-weighted antiderivatives of |w| w ]` evaluated between
+//! `w = −s*` and `w = L − s*`, which is exact and free of cancellation because
+//! `s*` lies inside the link.
+
+/// `(I_0, I_1)` with `I_k = ∫₀ᴸ s^k |a + b s| (a + b s) ds`.
+#[inline]
+pub fn signed_square_moments(a: f64, b: f64, l: f64) -> (f64, f64) {
+    // Root of v inside the link (strictly): split there.
+    let crosses = (a > 0.0 && a + b * l < 0.0) || (a < 0.0 && a + b * l > 0.0);
+    if crosses {
+        let root = -a / b;
+        let w0 = -root;
+        let w1 = l - root;
+        // ∫ |w| w dw = |w| w² / 3 ; ∫ w |w| w dw = |w| w³ / 4.
+        let g2 = |w: f64| w.abs() * w * w / 3.0;
+        let g3 = |w: f64| w.abs() * w * w * w / 4.0;
+        let scale = b.abs() * b;
+        let i0 = scale * (g2(w1) - g2(w0));
+        // s = root + w
+        let i1 = scale * (root * (g2(w1) - g2(w0)) + (g3(w1) - g3(w0)));
+        (i0, i1)
+    } else {
+        // Constant sign: take it from the mean velocity (a, a + bL same sign or zero).
+        let mid = a + 0.5 * b * l;
+        let sign = if mid > 0.0 {
+            1.0
+        } else if mid < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        let l2 = l * l;
+        let l3 = l2 * l;
+        let l4 = l3 * l;
+        let i0 = a * a * l + a * b * l2 + b * b * l3 / 3.0;
+        let i1 = a * a * l2 / 2.0 + 2.0 * a * b * l3 / 3.0 + b * b * l4 / 4.0;
+        (sign * i0, sign * i1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn simpson(f: impl Fn(f64) -> f64, x0: f64, x1: f64, n: usize) -> f64 {
+        let h = (x1 - x0) / n as f64;
+        let mut acc = f(x0) + f(x1);
+        for i in 1..n {
+            let w = if i % 2 == 1 { 4.0 } else { 2.0 };
+            acc += w * f(x0 + i as f64 * h);
+        }
+        acc * h / 3.0
+    }
+
+    /// Simpson's rule on each side of the root is exact for the quadratic pieces.
+    fn reference(a: f64, b: f64, l: f64) -> (f64, f64) {
+        let mut cuts = vec![0.0, l];
+        if b != 0.0 {
+            let r = -a / b;
+            if r > 0.0 && r < l {
+                cuts.insert(1, r);
+            }
+        }
+        let mut out = (0.0, 0.0);
+        for w in cuts.windows(2) {
+            let v = |s: f64| a + b * s;
+            out.0 += simpson(|s| v(s).abs() * v(s), w[0], w[1], 2);
+            out.1 += simpson(|s| s * v(s).abs() * v(s), w[0], w[1], 2);
+        }
+        out
+    }
+
+    #[test]
+    fn matches_piecewise_simpson() {
+        let cases = [
+            (0.3, -2.0, 0.26),
+            (-0.3, 2.0, 0.26),
+            (0.3, 2.0, 0.26),
+            (-0.1, -1.0, 0.26),
+            (0.0, 3.0, 0.26),
+            (0.5, 0.0, 0.26),
+            (0.26, -1.0, 0.26),
+            (1e-9, -5.0, 0.26),
+        ];
+        for (a, b, l) in cases {
+            let (i0, i1) = signed_square_moments(a, b, l);
+            let (r0, r1) = reference(a, b, l);
+            let scale = (a.abs() + b.abs() * l).powi(2) * l;
+            assert!((i0 - r0).abs() <= 1e-13 * scale, "{a} {b}: {i0} vs {r0}");
+            assert!(
+                (i1 - r1).abs() <= 1e-13 * scale * l,
+                "{a} {b}: {i1} vs {r1}"
+            );
+        }
+    }
+
+    #[test]
+    fn zero_velocity_gives_zero() {
+        assert_eq!(signed_square_moments(0.0, 0.0, 0.26), (0.0, 0.0));
+    }
+}
