@@ -155,7 +155,8 @@ mod tests {
 
     #[test]
     fn rejects_each_bad_field_by_name() {
-        let cases: [(&str, fn(&mut PlantParams)); 8] = [
+        type Mutation = (&'static str, fn(&mut PlantParams));
+        let cases: [Mutation; 8] = [
             ("l1", |p| p.l1 = 0.0),
             ("m2", |p| p.m2 = -1.0),
             ("d1", |p| p.d1 = f64::NAN),
