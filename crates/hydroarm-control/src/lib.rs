@@ -1,1 +1,22 @@
-//! (in progress)
+//! The paper's controllers (MODEL.md §3–§4): extended state observers
+//! ([`Eso`], [`FtesoRef29`], [`Fteso`], eq. 22), sliding-mode laws
+//! ([`Gftsmc`] eqs. 48–53, [`Smc`] eq. 67, [`Ftsmc`] eq. 68), the output
+//! [`Limiter`] (eqs. 54–55), and [`Baseline`] = observer + law + limiter with
+//! its own nominal plant, built by name (`fteso-gftsmc`, `eso-gftsmc`, …).
+#![warn(missing_docs)]
+
+mod baseline;
+mod error;
+mod law;
+mod limiter;
+pub mod math;
+mod observer;
+
+pub use baseline::{list_baselines, Baseline, BaselineConfig, Command, Velocity, PAPER_BASELINES};
+pub use error::{ControlError, Result};
+pub use law::{AnyLaw, ControlLaw, Ftsmc, Gftsmc, LawInput, LawKind, SlidingModeParams, Smc};
+pub use limiter::{Limiter, LimiterParams};
+pub use observer::{
+    AnyObserver, Eso, Fteso, FtesoRef29, Observer, ObserverKind, ObserverParams, ObserverRates,
+    ObserverState,
+};

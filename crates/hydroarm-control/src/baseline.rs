@@ -1,0 +1,321 @@
+//! A baseline controller = observer + law + limiter, with its own nominal
+//! plant model (MODEL.md §5–§6).
+//!
+//! One control tick, in the order of MODEL.md §5 (the plant step is the
+//! caller's):
+//!
+//! 1. [`Baseline::command`]: observer right-hand side at `(x̂_k, y_k)`, then
+//!    the law's `τw_k` with `ė = θ̇d − x̂̇1` (or `θ̇d − x̂2`);
+//! 2. the caller may add a residual to `τw_k`, then [`Baseline::limit`] gives
+//!    the applied `τ_k`;
+//! 3. [`Baseline::observe`]: forward-Euler observer step with `τ_k`.
+
+use hydroarm_plant::{solve_symmetric, Plant, PlantParams};
+use nalgebra::{Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ControlError, Result};
+use crate::law::{AnyLaw, ControlLaw, LawInput, LawKind, SlidingModeParams};
+use crate::limiter::{Limiter, LimiterParams};
+use crate::observer::{
+    AnyObserver, Observer, ObserverKind, ObserverParams, ObserverRates, ObserverState,
+};
+
+/// Which signal stands for `ė`'s velocity part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Velocity {
+    /// `ė = θ̇d − x̂̇1`, the observer's first right-hand side (paper eq. 50).
+    #[default]
+    Xhat1Dot,
+    /// `ė = θ̇d − x̂2`.
+    Xhat2,
+}
+
+/// The five configurations compared in the paper (MODEL.md §6).
+pub const PAPER_BASELINES: [&str; 5] = [
+    "eso-gftsmc",
+    "fteso-smc",
+    "fteso-ftsmc",
+    "fteso-gftsmc-unlimited",
+    "fteso-gftsmc",
+];
+
+/// Everything that defines a baseline. Serialisable; `Default` is the
+/// proposed `fteso-gftsmc` with the paper's parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BaselineConfig {
+    /// The observer.
+    pub observer: ObserverKind,
+    /// The control law.
+    pub law: LawKind,
+    /// Whether the output limiter (ramp and clamp) is on.
+    pub limited: bool,
+    /// Observer gains (paper Table 3).
+    pub observer_params: ObserverParams,
+    /// Law gains.
+    pub law_params: SlidingModeParams,
+    /// Limiter parameters.
+    pub limiter: LimiterParams,
+    /// The velocity signal of the error rate.
+    pub velocity: Velocity,
+    /// The controller's model of the arm (its `Mw`); may differ from the true plant.
+    pub nominal: PlantParams,
+}
+
+impl Default for BaselineConfig {
+    fn default() -> Self {
+        Self {
+            observer: ObserverKind::Fteso,
+            law: LawKind::Gftsmc,
+            limited: true,
+            observer_params: ObserverParams::default(),
+            law_params: SlidingModeParams::default(),
+            limiter: LimiterParams::default(),
+            velocity: Velocity::default(),
+            nominal: PlantParams::default(),
+        }
+    }
+}
+
+impl BaselineConfig {
+    /// The configuration called `name`: `<observer>-<law>[-unlimited]`, e.g.
+    /// `fteso-gftsmc`, `eso-gftsmc`, `fteso-ref29-smc-unlimited`.
+    pub fn from_name(name: &str) -> Result<Self> {
+        let unknown = || ControlError::UnknownName {
+            what: "baseline",
+            name: name.to_owned(),
+            expected: list_baselines().join(", "),
+        };
+        let (rest, limited) = match name.strip_suffix("-unlimited") {
+            Some(rest) => (rest, false),
+            None => (name, true),
+        };
+        let (observer, law) = rest.rsplit_once('-').ok_or_else(unknown)?;
+        let observer = ObserverKind::ALL
+            .into_iter()
+            .find(|k| k.name() == observer)
+            .ok_or_else(unknown)?;
+        let law: LawKind = law.parse().map_err(|_| unknown())?;
+        Ok(Self {
+            observer,
+            law,
+            limited,
+            ..Default::default()
+        })
+    }
+
+    /// The canonical name of this configuration's structure.
+    pub fn name(&self) -> String {
+        let suffix = if self.limited { "" } else { "-unlimited" };
+        format!("{}-{}{}", self.observer.name(), self.law.name(), suffix)
+    }
+}
+
+/// Every baseline name: the paper's five first, then the other combinations.
+pub fn list_baselines() -> Vec<String> {
+    let mut names: Vec<String> = PAPER_BASELINES.iter().map(|s| s.to_string()).collect();
+    for observer in ObserverKind::ALL {
+        for law in LawKind::ALL {
+            for suffix in ["", "-unlimited"] {
+                let name = format!("{}-{}{}", observer.name(), law.name(), suffix);
+                if !names.contains(&name) {
+                    names.push(name);
+                }
+            }
+        }
+    }
+    names
+}
+
+/// The baseline's work at one tick before the torque is applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// The observer's right-hand side (without the input term).
+    pub rates: ObserverRates,
+    /// The law's commanded torque `τw`.
+    pub tau_w: Vector2<f64>,
+    /// Nominal `Mw(y)`.
+    pub mass_matrix: Matrix2<f64>,
+}
+
+/// A built baseline controller. Immutable; the observer state is the caller's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Baseline {
+    config: BaselineConfig,
+    observer: AnyObserver,
+    law: AnyLaw,
+    limiter: Limiter,
+    nominal: Plant,
+}
+
+impl Baseline {
+    /// Builds and validates the baseline.
+    pub fn new(config: BaselineConfig) -> Result<Self> {
+        Ok(Self {
+            observer: AnyObserver::new(config.observer, &config.observer_params)?,
+            law: AnyLaw::new(config.law, &config.law_params)?,
+            limiter: Limiter::new(config.limiter, config.limited)?,
+            nominal: Plant::new(config.nominal)?,
+            config,
+        })
+    }
+
+    /// The baseline called `name`, with the paper's parameters.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::new(BaselineConfig::from_name(name)?)
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &BaselineConfig {
+        &self.config
+    }
+
+    /// Its limiter.
+    pub fn limiter(&self) -> &Limiter {
+        &self.limiter
+    }
+
+    /// Its nominal plant model.
+    pub fn nominal(&self) -> &Plant {
+        &self.nominal
+    }
+
+    /// Steps 2–3 of MODEL.md §5 up to the law: observer right-hand side and `τw`.
+    #[inline]
+    pub fn command(
+        &self,
+        xhat: &ObserverState,
+        y: &Vector2<f64>,
+        theta_d: &Vector2<f64>,
+        theta_d_dot: &Vector2<f64>,
+        theta_d_ddot: &Vector2<f64>,
+    ) -> Command {
+        let rates = self.observer.rates(xhat, y);
+        let mass_matrix = self.nominal.mass_matrix_cos(y[1].cos());
+        let velocity = match self.config.velocity {
+            Velocity::Xhat1Dot => rates.xhat1_dot,
+            Velocity::Xhat2 => xhat.xhat2,
+        };
+        let input = LawInput {
+            e: theta_d - xhat.xhat1,
+            e_dot: theta_d_dot - velocity,
+            theta_d_ddot: *theta_d_ddot,
+            xhat3: xhat.xhat3,
+            mass_matrix,
+        };
+        Command {
+            rates,
+            tau_w: self.law.torque(&input),
+            mass_matrix,
+        }
+    }
+
+    /// The applied torque for a commanded `τw` at time `t` since the episode start.
+    #[inline]
+    pub fn limit(&self, tau_w: &Vector2<f64>, t: f64) -> Vector2<f64> {
+        self.limiter.apply(tau_w, t)
+    }
+
+    /// Step 4 of MODEL.md §5: the observer's Euler step with the applied torque.
+    #[inline]
+    pub fn observe(
+        &self,
+        xhat: &ObserverState,
+        command: &Command,
+        tau: &Vector2<f64>,
+        dt: f64,
+    ) -> ObserverState {
+        let input_accel = solve_symmetric(&command.mass_matrix, tau);
+        command.rates.euler_step(xhat, &input_accel, dt)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_names_build_the_right_parts() {
+        let b = BaselineConfig::from_name("eso-gftsmc").unwrap();
+        assert_eq!(
+            (b.observer, b.law, b.limited),
+            (ObserverKind::Eso, LawKind::Gftsmc, true)
+        );
+        let b = BaselineConfig::from_name("fteso-gftsmc-unlimited").unwrap();
+        assert_eq!(
+            (b.observer, b.law, b.limited),
+            (ObserverKind::Fteso, LawKind::Gftsmc, false)
+        );
+        let b = BaselineConfig::from_name("fteso-ref29-smc").unwrap();
+        assert_eq!(
+            (b.observer, b.law),
+            (ObserverKind::FtesoRef29, LawKind::Smc)
+        );
+        for name in list_baselines() {
+            assert_eq!(BaselineConfig::from_name(&name).unwrap().name(), name);
+        }
+        assert_eq!(list_baselines().len(), 18);
+        assert_eq!(&list_baselines()[..5], &PAPER_BASELINES.map(String::from));
+    }
+
+    #[test]
+    fn unknown_names_list_the_valid_ones() {
+        for bad in [
+            "fteso",
+            "pid",
+            "fteso-pid",
+            "foo-gftsmc",
+            "fteso-gftsmc-limited",
+            "",
+        ] {
+            let msg = BaselineConfig::from_name(bad).unwrap_err().to_string();
+            assert!(
+                msg.contains(&format!("`{bad}`")) && msg.contains("fteso-gftsmc"),
+                "{msg}"
+            );
+        }
+    }
+
+    #[test]
+    fn invalid_nominal_model_is_rejected() {
+        let config = BaselineConfig {
+            nominal: PlantParams {
+                m2: -1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let msg = Baseline::new(config).unwrap_err().to_string();
+        assert!(msg.contains("m2"), "{msg}");
+    }
+
+    #[test]
+    fn config_round_trips_through_json() {
+        let config = BaselineConfig::from_name("fteso-ref29-ftsmc-unlimited").unwrap();
+        let text = serde_json::to_string(&config).unwrap();
+        assert!(text.contains("\"observer\":\"fteso-ref29\""), "{text}");
+        let back: BaselineConfig = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, config);
+        let partial: BaselineConfig =
+            serde_json::from_str(r#"{"velocity": "xhat2", "law_params": {"k1": [30, 30]}}"#)
+                .unwrap();
+        assert_eq!(partial.velocity, Velocity::Xhat2);
+        assert_eq!(partial.law_params.k1, [30.0, 30.0]);
+        assert_eq!(partial.law_params.varpi, 80.0);
+        assert!(serde_json::from_str::<BaselineConfig>(r#"{"gain": 1}"#).is_err());
+    }
+
+    #[test]
+    fn observer_uses_the_applied_torque() {
+        let b = Baseline::from_name("fteso-gftsmc").unwrap();
+        let xhat = ObserverState::default();
+        let z = Vector2::zeros();
+        let cmd = b.command(&xhat, &z, &z, &Vector2::new(1.0, 1.0), &z);
+        let tau = Vector2::new(5.0, -2.0);
+        let next = b.observe(&xhat, &cmd, &tau, 1e-4);
+        let want = solve_symmetric(&cmd.mass_matrix, &tau) * 1e-4;
+        assert_eq!(next.xhat2, want);
+    }
+}

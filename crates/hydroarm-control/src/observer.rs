@@ -1,0 +1,490 @@
+//! Extended state observers (MODEL.md §3; paper eq. 22 and its refs. [28], [29]).
+//!
+//! Per joint, with `x̃1 = x̂1 − y`:
+//!
+//! ```text
+//! x̂̇1 = x̂2 − k1 φ1(x̃1)
+//! x̂̇2 = x̂3 + Mw⁻¹(y) τ − k2 φ2(x̃1)
+//! x̂̇3 = − k3 φ3(x̃1)
+//! ```
+//!
+//! | observer | φ1 | φ2 | φ3 |
+//! |---|---|---|---|
+//! | [`Eso`] (linear) | x̃1 | x̃1 | x̃1 |
+//! | [`FtesoRef29`] | sig^¾ | sig^¾ | sig^½ |
+//! | [`Fteso`] (eq. 22) | sig^α1 + (η1/k1) sgn | sig^α2 + (η2/k2) sgn | sig^α3 + (η3/k3) sgn |
+//!
+//! The right-hand side is evaluated in two parts because the applied torque
+//! is known only after the control law has used `x̂̇1`: [`Observer::rates`]
+//! gives everything but the input term, and [`ObserverRates::euler_step`]
+//! adds `Mw⁻¹(y) τ` and advances the estimates by forward Euler.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check, Result};
+use crate::math::sgn;
+
+/// The estimates `x̂1` (angle), `x̂2` (velocity), `x̂3` (lumped disturbance).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ObserverState {
+    /// Angle estimate `x̂1` (rad).
+    pub xhat1: Vector2<f64>,
+    /// Velocity estimate `x̂2` (rad/s).
+    pub xhat2: Vector2<f64>,
+    /// Lumped-disturbance estimate `x̂3` (rad/s²).
+    pub xhat3: Vector2<f64>,
+}
+
+/// The observer's right-hand side at one tick, without the input term.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ObserverRates {
+    /// `x̂̇1`, which the control laws use for the error rate.
+    pub xhat1_dot: Vector2<f64>,
+    /// `x̂̇2 − Mw⁻¹(y) τ`.
+    pub xhat2_dot_free: Vector2<f64>,
+    /// `x̂̇3`.
+    pub xhat3_dot: Vector2<f64>,
+}
+
+impl ObserverRates {
+    /// Forward-Euler step of length `dt` with the input acceleration
+    /// `Mw⁻¹(y) τ` of the torque actually applied (MODEL.md §5 step 4).
+    #[inline]
+    pub fn euler_step(
+        &self,
+        xhat: &ObserverState,
+        input_accel: &Vector2<f64>,
+        dt: f64,
+    ) -> ObserverState {
+        ObserverState {
+            xhat1: xhat.xhat1 + self.xhat1_dot * dt,
+            xhat2: xhat.xhat2 + (self.xhat2_dot_free + input_accel) * dt,
+            xhat3: xhat.xhat3 + self.xhat3_dot * dt,
+        }
+    }
+}
+
+/// An extended state observer of the per-joint double integrator
+/// `θ̈ = x3 + Mw⁻¹ τ`.
+pub trait Observer {
+    /// The right-hand side terms that do not depend on the input.
+    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates;
+}
+
+/// Observer gains and exponents; `Default` is the paper's Table 3, the same
+/// gains for all three observers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObserverParams {
+    /// Gain `k1` of the angle channel.
+    pub k1: f64,
+    /// Gain `k2` of the velocity channel.
+    pub k2: f64,
+    /// Gain `k3` of the disturbance channel.
+    pub k3: f64,
+    /// FTESO exponent `α1` (default 0.7).
+    pub alpha1: f64,
+    /// FTESO exponent `α2 = 2α1 − 1` (default 0.4).
+    pub alpha2: f64,
+    /// FTESO exponent `α3 = 3α1 − 2` (default 0.1).
+    pub alpha3: f64,
+    /// FTESO switching gain `η1`.
+    pub eta1: f64,
+    /// FTESO switching gain `η2`.
+    pub eta2: f64,
+    /// FTESO switching gain `η3`.
+    pub eta3: f64,
+}
+
+impl Default for ObserverParams {
+    fn default() -> Self {
+        Self {
+            k1: 180.0,
+            k2: 16_880.0,
+            k3: 30_000.0,
+            alpha1: 0.7,
+            alpha2: 0.4,
+            alpha3: 0.1,
+            eta1: 1e-4,
+            eta2: 1e-4,
+            eta3: 1e-4,
+        }
+    }
+}
+
+impl ObserverParams {
+    /// Checks every field; the error names the field and the value.
+    pub fn validate(&self) -> Result<()> {
+        for (field, v) in [("k1", self.k1), ("k2", self.k2), ("k3", self.k3)] {
+            check(field, v, v > 0.0, "must be positive")?;
+        }
+        for (field, v) in [
+            ("alpha1", self.alpha1),
+            ("alpha2", self.alpha2),
+            ("alpha3", self.alpha3),
+        ] {
+            check(field, v, v > 0.0 && v <= 1.0, "must be in (0, 1]")?;
+        }
+        for (field, v) in [
+            ("eta1", self.eta1),
+            ("eta2", self.eta2),
+            ("eta3", self.eta3),
+        ] {
+            check(field, v, v >= 0.0, "must not be negative")?;
+        }
+        Ok(())
+    }
+}
+
+/// Linear ESO (paper ref. [28]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Eso {
+    k: [f64; 3],
+}
+
+impl Eso {
+    /// Builds the observer from the gains `k1, k2, k3` of `params`.
+    pub fn new(params: &ObserverParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Self {
+            k: [params.k1, params.k2, params.k3],
+        })
+    }
+}
+
+impl Observer for Eso {
+    #[inline]
+    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+        let err = xhat.xhat1 - y;
+        ObserverRates {
+            xhat1_dot: xhat.xhat2 - err * self.k[0],
+            xhat2_dot_free: xhat.xhat3 - err * self.k[1],
+            xhat3_dot: -err * self.k[2],
+        }
+    }
+}
+
+/// Finite-time ESO of the paper's ref. [29]: `φ1 = φ2 = sig^¾`, `φ3 = sig^½`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FtesoRef29 {
+    k: [f64; 3],
+}
+
+impl FtesoRef29 {
+    /// Builds the observer from the gains `k1, k2, k3` of `params`.
+    pub fn new(params: &ObserverParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Self {
+            k: [params.k1, params.k2, params.k3],
+        })
+    }
+}
+
+impl Observer for FtesoRef29 {
+    #[inline]
+    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+        let mut out = ObserverRates::default();
+        for i in 0..2 {
+            let err = xhat.xhat1[i] - y[i];
+            let s = sgn(err);
+            let half = err.abs().sqrt();
+            let three_quarters = half * half.sqrt();
+            out.xhat1_dot[i] = xhat.xhat2[i] - self.k[0] * three_quarters * s;
+            out.xhat2_dot_free[i] = xhat.xhat3[i] - self.k[1] * three_quarters * s;
+            out.xhat3_dot[i] = -self.k[2] * half * s;
+        }
+        out
+    }
+}
+
+/// The paper's finite-time ESO (eq. 22).
+///
+/// `|x̃1|^α` is computed by one `powf` per joint: when `α1` and `α2` are
+/// integer multiples of `α3` (the defaults 0.7 = 7 × 0.1, 0.4 = 4 × 0.1), the
+/// other two powers are integer powers of `|x̃1|^α3`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fteso {
+    k: [f64; 3],
+    alpha: [f64; 3],
+    eta: [f64; 3],
+    multiples: Option<(i32, i32)>,
+}
+
+impl Fteso {
+    /// Builds the observer from `params`.
+    pub fn new(params: &ObserverParams) -> Result<Self> {
+        params.validate()?;
+        let alpha = [params.alpha1, params.alpha2, params.alpha3];
+        let multiple = |a: f64| {
+            let r = a / alpha[2];
+            let n = r.round();
+            ((r - n).abs() < 1e-9 && n >= 1.0).then_some(n as i32)
+        };
+        let multiples = multiple(alpha[0]).zip(multiple(alpha[1]));
+        Ok(Self {
+            k: [params.k1, params.k2, params.k3],
+            alpha,
+            eta: [params.eta1, params.eta2, params.eta3],
+            multiples,
+        })
+    }
+
+    /// `(|x|^α1, |x|^α2, |x|^α3)` for `x ≥ 0`.
+    #[inline]
+    fn powers(&self, x: f64) -> (f64, f64, f64) {
+        match self.multiples {
+            Some((n1, n2)) => {
+                let p3 = x.powf(self.alpha[2]);
+                (p3.powi(n1), p3.powi(n2), p3)
+            }
+            None => (
+                x.powf(self.alpha[0]),
+                x.powf(self.alpha[1]),
+                x.powf(self.alpha[2]),
+            ),
+        }
+    }
+}
+
+impl Observer for Fteso {
+    #[inline]
+    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+        let mut out = ObserverRates::default();
+        for i in 0..2 {
+            let err = xhat.xhat1[i] - y[i];
+            let s = sgn(err);
+            let (p1, p2, p3) = self.powers(err.abs());
+            out.xhat1_dot[i] = xhat.xhat2[i] - (self.k[0] * p1 + self.eta[0]) * s;
+            out.xhat2_dot_free[i] = xhat.xhat3[i] - (self.k[1] * p2 + self.eta[1]) * s;
+            out.xhat3_dot[i] = -(self.k[2] * p3 + self.eta[2]) * s;
+        }
+        out
+    }
+}
+
+/// Which observer a baseline uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ObserverKind {
+    /// [`Eso`].
+    #[serde(rename = "eso")]
+    Eso,
+    /// [`FtesoRef29`].
+    #[serde(rename = "fteso-ref29")]
+    FtesoRef29,
+    /// [`Fteso`].
+    #[serde(rename = "fteso")]
+    Fteso,
+}
+
+impl ObserverKind {
+    /// Every kind, in the order of the paper's comparison.
+    pub const ALL: [ObserverKind; 3] = [
+        ObserverKind::Eso,
+        ObserverKind::FtesoRef29,
+        ObserverKind::Fteso,
+    ];
+
+    /// The name used in baseline names (`eso`, `fteso-ref29`, `fteso`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ObserverKind::Eso => "eso",
+            ObserverKind::FtesoRef29 => "fteso-ref29",
+            ObserverKind::Fteso => "fteso",
+        }
+    }
+}
+
+/// Any of the observers, dispatched by a `match` (no allocation, no vtable).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnyObserver {
+    /// Linear ESO.
+    Eso(Eso),
+    /// FTESO of ref. [29].
+    FtesoRef29(FtesoRef29),
+    /// FTESO of eq. 22.
+    Fteso(Fteso),
+}
+
+impl AnyObserver {
+    /// Builds the observer of `kind` from `params`.
+    pub fn new(kind: ObserverKind, params: &ObserverParams) -> Result<Self> {
+        Ok(match kind {
+            ObserverKind::Eso => AnyObserver::Eso(Eso::new(params)?),
+            ObserverKind::FtesoRef29 => AnyObserver::FtesoRef29(FtesoRef29::new(params)?),
+            ObserverKind::Fteso => AnyObserver::Fteso(Fteso::new(params)?),
+        })
+    }
+}
+
+impl Observer for AnyObserver {
+    #[inline]
+    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+        match self {
+            AnyObserver::Eso(o) => o.rates(xhat, y),
+            AnyObserver::FtesoRef29(o) => o.rates(xhat, y),
+            AnyObserver::Fteso(o) => o.rates(xhat, y),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Runs an observer on the double integrator `θ̈ = c` (a constant lumped
+    /// disturbance, no input); returns the final estimates, the true angle and
+    /// rate, and the mean of `x̂3` over the last tenth of the run.
+    fn run_on_double_integrator(
+        obs: &impl Observer,
+        c: f64,
+        dt: f64,
+        steps: usize,
+    ) -> (ObserverState, Vector2<f64>, Vector2<f64>, Vector2<f64>) {
+        let mut xhat = ObserverState::default();
+        let (mut th, mut w) = (Vector2::new(0.1, -0.2), Vector2::new(0.0, 0.5));
+        let mut sum3 = Vector2::zeros();
+        let window = steps / 10;
+        for k in 0..steps {
+            let rates = obs.rates(&xhat, &th);
+            xhat = rates.euler_step(&xhat, &Vector2::zeros(), dt);
+            th += w * dt + Vector2::repeat(0.5 * c * dt * dt);
+            w += Vector2::repeat(c * dt);
+            if k >= steps - window {
+                sum3 += xhat.xhat3;
+            }
+        }
+        (xhat, th, w, sum3 / window as f64)
+    }
+
+    #[test]
+    fn linear_eso_error_decays_at_its_pole_rate() {
+        // Characteristic polynomial s³ + k1 s² + k2 s + k3 with a triple pole at −ω.
+        let omega: f64 = 20.0;
+        let params = ObserverParams {
+            k1: 3.0 * omega,
+            k2: 3.0 * omega * omega,
+            k3: omega.powi(3),
+            ..Default::default()
+        };
+        let eso = Eso::new(&params).unwrap();
+        let dt = 1e-5;
+        // Error dynamics are linear and autonomous: e(t) = P(t) e^{−ωt} with P quadratic.
+        let errors = |steps: usize| {
+            let (xhat, th, _, _) = run_on_double_integrator(&eso, 2.0, dt, steps);
+            (xhat.xhat1 - th).norm() + (xhat.xhat3 - Vector2::repeat(2.0)).norm() / omega.powi(2)
+        };
+        let (e1, e2) = (errors(50_000), errors(100_000)); // t = 0.5 s and 1 s
+        let rate = (e1 / e2).ln() / 0.5;
+        // e^{−ωt} times a quadratic in t: the observed rate is a little below ω.
+        assert!(
+            rate > 0.8 * omega && rate < 1.05 * omega,
+            "observed decay rate {rate}"
+        );
+        let (xhat, _, w, _) = run_on_double_integrator(&eso, 2.0, dt, 100_000);
+        assert!((xhat.xhat2 - w).norm() < 1e-4);
+        assert!((xhat.xhat3 - Vector2::repeat(2.0)).norm() < 1e-2);
+    }
+
+    #[test]
+    fn finite_time_observers_converge_on_a_double_integrator() {
+        let params = ObserverParams::default();
+        for obs in [
+            AnyObserver::new(ObserverKind::FtesoRef29, &params).unwrap(),
+            AnyObserver::new(ObserverKind::Fteso, &params).unwrap(),
+        ] {
+            let (xhat, th, w, mean3) = run_on_double_integrator(&obs, 3.0, 1e-4, 30_000);
+            assert!((xhat.xhat1 - th).norm() < 1e-5, "{obs:?}");
+            assert!((xhat.xhat2 - w).norm() < 1e-2, "{obs:?}");
+            // x̂3 rides a small discrete limit cycle (MODEL.md §5); its mean converges.
+            assert!((xhat.xhat3 - Vector2::repeat(3.0)).norm() < 2.0, "{obs:?}");
+            assert!(
+                (mean3 - Vector2::repeat(3.0)).norm() < 0.05,
+                "{obs:?}: {mean3}"
+            );
+        }
+    }
+
+    #[test]
+    fn fteso_rates_match_equation_22() {
+        let p = ObserverParams::default();
+        let obs = Fteso::new(&p).unwrap();
+        let xhat = ObserverState {
+            xhat1: Vector2::new(0.01, -0.002),
+            xhat2: Vector2::new(0.3, 0.1),
+            xhat3: Vector2::new(-2.0, 1.0),
+        };
+        let y = Vector2::new(0.0, 0.0);
+        let r = obs.rates(&xhat, &y);
+        for i in 0..2 {
+            let e: f64 = xhat.xhat1[i];
+            let sig = |a: f64| e.abs().powf(a) * e.signum();
+            let want1 = xhat.xhat2[i] - p.k1 * sig(0.7) - p.eta1 * e.signum();
+            let want2 = xhat.xhat3[i] - p.k2 * sig(0.4) - p.eta2 * e.signum();
+            let want3 = -p.k3 * sig(0.1) - p.eta3 * e.signum();
+            assert!((r.xhat1_dot[i] - want1).abs() < 1e-12 * want1.abs().max(1.0));
+            assert!((r.xhat2_dot_free[i] - want2).abs() < 1e-11 * want2.abs().max(1.0));
+            assert!((r.xhat3_dot[i] - want3).abs() < 1e-11 * want3.abs().max(1.0));
+        }
+        // Zero innovation gives exactly the integrator chain (sgn(0) = 0).
+        let calm = ObserverState { xhat1: y, ..xhat };
+        let r0 = obs.rates(&calm, &y);
+        assert_eq!(r0.xhat1_dot, xhat.xhat2);
+        assert_eq!(r0.xhat2_dot_free, xhat.xhat3);
+        assert_eq!(r0.xhat3_dot, Vector2::zeros());
+    }
+
+    #[test]
+    fn general_exponents_use_powf() {
+        let p = ObserverParams {
+            alpha1: 0.8,
+            alpha2: 0.6,
+            alpha3: 0.33,
+            ..Default::default()
+        };
+        let obs = Fteso::new(&p).unwrap();
+        assert!(obs.multiples.is_none());
+        let (a, b, c) = obs.powers(0.5);
+        assert_eq!(
+            (a, b, c),
+            (0.5f64.powf(0.8), 0.5f64.powf(0.6), 0.5f64.powf(0.33))
+        );
+    }
+
+    #[test]
+    fn invalid_gains_are_rejected() {
+        for (field, p) in [
+            (
+                "k2",
+                ObserverParams {
+                    k2: 0.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "alpha1",
+                ObserverParams {
+                    alpha1: 1.5,
+                    ..Default::default()
+                },
+            ),
+            (
+                "eta3",
+                ObserverParams {
+                    eta3: -1.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "k1",
+                ObserverParams {
+                    k1: f64::NAN,
+                    ..Default::default()
+                },
+            ),
+        ] {
+            let err = Fteso::new(&p).unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        }
+    }
+}
