@@ -234,29 +234,52 @@ impl Plant {
     /// One classical RK4 step of length `dt`, torque and disturbance held.
     #[inline]
     pub fn rk4_step(&self, state: &State, tau: &Vector2<f64>, d: &Vector2<f64>, dt: f64) -> State {
-        let u = tau + d;
+        self.rk4(state, &(tau + d), dt).0
+    }
+
+    /// [`Plant::rk4_step`], also returning the lumped disturbance
+    /// [`Plant::lumped_disturbance`] at the start of the step, from the first
+    /// stage's model evaluation.
+    #[inline]
+    pub fn rk4_step_lumped(
+        &self,
+        state: &State,
+        tau: &Vector2<f64>,
+        d: &Vector2<f64>,
+        dt: f64,
+    ) -> (State, Vector2<f64>) {
+        let (next, bias, mass_matrix) = self.rk4(state, &(tau + d), dt);
+        (next, solve_symmetric(&mass_matrix, &(d - bias)))
+    }
+
+    /// RK4 with `u = τ + d` held; also returns the first stage's bias torque and `Mw`.
+    #[inline]
+    fn rk4(&self, state: &State, u: &Vector2<f64>, dt: f64) -> (State, Vector2<f64>, Matrix2<f64>) {
         let half = 0.5 * dt;
         let v1 = state.theta_dot;
         let t1 = Trig::new(state.theta[0], state.theta[1]);
-        let a1 = self.acceleration(&t1, &v1, &u);
+        let bias1 = self.bias_torque_trig(&t1, &v1);
+        let mw1 = self.mass_matrix_cos(t1.c2);
+        let a1 = solve_symmetric(&mw1, &(u - bias1));
 
         let v2 = v1 + a1 * half;
         let t2 = t1.advanced(half * v1[0], half * v1[1]);
-        let a2 = self.acceleration(&t2, &v2, &u);
+        let a2 = self.acceleration(&t2, &v2, u);
 
         let v3 = v1 + a2 * half;
         let t3 = t1.advanced(half * v2[0], half * v2[1]);
-        let a3 = self.acceleration(&t3, &v3, &u);
+        let a3 = self.acceleration(&t3, &v3, u);
 
         let v4 = v1 + a3 * dt;
         let t4 = t1.advanced(dt * v3[0], dt * v3[1]);
-        let a4 = self.acceleration(&t4, &v4, &u);
+        let a4 = self.acceleration(&t4, &v4, u);
 
         let sixth = dt / 6.0;
-        State {
+        let next = State {
             theta: state.theta + (v1 + (v2 + v3) * 2.0 + v4) * sixth,
             theta_dot: state.theta_dot + (a1 + (a2 + a3) * 2.0 + a4) * sixth,
-        }
+        };
+        (next, bias1, mw1)
     }
 }
 
@@ -318,6 +341,16 @@ mod tests {
             - mk(AddedMass::Paper).added_mass_velocity_torque(&trig, &theta_dot);
         assert!(diff.norm() > 1e-3);
         assert!(diff.dot(&theta_dot).abs() < 1e-14);
+    }
+
+    #[test]
+    fn rk4_step_lumped_agrees_with_rk4_step_and_lumped_disturbance() {
+        let plant = Plant::new(PlantParams::default()).unwrap();
+        let s = State::from_array([0.3, -0.2, 1.0, 2.0]);
+        let (tau, d) = (Vector2::new(1.0, 2.0), Vector2::new(-0.4, 0.3));
+        let (next, x3) = plant.rk4_step_lumped(&s, &tau, &d, 1e-3);
+        assert_eq!(next, plant.rk4_step(&s, &tau, &d, 1e-3));
+        assert!((x3 - plant.lumped_disturbance(&s, &d)).norm() < 1e-12);
     }
 
     #[test]

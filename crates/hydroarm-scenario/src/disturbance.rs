@@ -1,0 +1,866 @@
+//! External disturbance torques `d_w(t)` on the joints, N·m (MODEL.md §2).
+//!
+//! - `none`: `d = 0`.
+//! - `paper`: `d = [sin(0.2π t), sin(0.4π t)]` (the paper's simulation).
+//! - `sines`: per joint `Σ_k a_k sin(2π f_k t + φ_k)`, drawn uniformly.
+//! - `ornstein_uhlenbeck`: band-limited noise `dx = −x/τc dt + σ √(2/τc) dW`,
+//!   stationary standard deviation `σ`, autocorrelation `e^{−|Δt|/τc}`,
+//!   advanced by the exact transition `x ← e^{−Δt/τc} x + σ √(1 − e^{−2Δt/τc}) ξ`
+//!   between the times it is sampled at, starting from the stationary law.
+//! - `impulses`: contact loads at the events of a Poisson process of
+//!   `rate`/s, each a step that persists (probability `step_probability`)
+//!   or a rectangular pulse of random duration, with random amplitude per
+//!   joint; all events are drawn over `[0, duration]` when built.
+//! - `bias`: a slowly varying current load, a random constant per joint plus
+//!   a slow sinusoidal drift of random amplitude, frequency and phase
+//!   (bounded by `max|offset| + max drift_amplitude`).
+//! - `sum`: the sum of its terms.
+//!
+//! [`Disturbance::sample`] is called at non-decreasing times (the control
+//! ticks; the value is held between them). It never allocates, and sampling
+//! the same time twice gives the same value. The Ornstein–Uhlenbeck noise
+//! owns a generator derived from the build generator, so a built disturbance
+//! is reproducible on its own; its realisation is a function of the seed and
+//! of the sequence of times it is sampled at.
+
+use nalgebra::Vector2;
+use rand::RngExt;
+use rand_distr::{Exp1, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_duration, Fields, Lower, Result, MAX_PIECES};
+use crate::range::UniformRange;
+use crate::rng::{child_rng, uniform, ScenarioRng};
+use crate::sines::{SineDraw, SineOscillator, SineSum};
+
+const TAU: f64 = std::f64::consts::TAU;
+const PI: f64 = std::f64::consts::PI;
+
+/// Which disturbance torque acts on the joints. JSON: `{"kind": "sines", …}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DisturbanceConfig {
+    /// No disturbance.
+    None {},
+    /// The paper's `d = [sin(0.2π t), sin(0.4π t)]` N·m.
+    Paper {},
+    /// Random sinusoids per joint.
+    Sines(SinesConfig),
+    /// Band-limited (Ornstein–Uhlenbeck) noise.
+    OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig),
+    /// Steps and pulses at random (Poisson) times: contact loads.
+    Impulses(ImpulsesConfig),
+    /// A slowly varying bias (current).
+    Bias(BiasConfig),
+    /// The sum of several disturbances.
+    Sum {
+        /// The disturbances to add; an empty sum is zero.
+        terms: Vec<DisturbanceConfig>,
+    },
+}
+
+impl Default for DisturbanceConfig {
+    fn default() -> Self {
+        Self::Paper {}
+    }
+}
+
+/// `d_j = Σ_{k<count} a_jk sin(2π f_jk t + φ_jk)`, drawn uniformly and
+/// independently per joint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SinesConfig {
+    /// Number of sinusoids per joint (≥ 1).
+    pub count: usize,
+    /// Amplitude range (N·m), `lo ≥ 0`.
+    pub amplitude: UniformRange,
+    /// Frequency range (Hz), `lo ≥ 0`.
+    pub frequency: UniformRange,
+    /// Phase range (rad).
+    pub phase: UniformRange,
+}
+
+impl Default for SinesConfig {
+    fn default() -> Self {
+        Self {
+            count: 3,
+            amplitude: UniformRange::new(0.2, 1.0),
+            frequency: UniformRange::new(0.05, 1.0),
+            phase: UniformRange::new(0.0, TAU),
+        }
+    }
+}
+
+/// Ornstein–Uhlenbeck noise per joint: zero mean, stationary standard
+/// deviation `sigma`, correlation time `tau_c`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OrnsteinUhlenbeckConfig {
+    /// Stationary standard deviation per joint (N·m), `≥ 0`.
+    pub sigma: [f64; 2],
+    /// Correlation time (s), `> 0`: the autocorrelation is `e^{−|Δt|/tau_c}`.
+    pub tau_c: f64,
+}
+
+impl Default for OrnsteinUhlenbeckConfig {
+    fn default() -> Self {
+        Self {
+            sigma: [0.5, 0.5],
+            tau_c: 0.2,
+        }
+    }
+}
+
+/// Contact loads at the events of a Poisson process.
+///
+/// At each event both joints get an amplitude drawn from `amplitude`; with
+/// probability `step_probability` the load is a step that persists to the
+/// end, otherwise a rectangular pulse lasting a time drawn from
+/// `pulse_duration` (a short pulse is an impulse). Loads add up.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImpulsesConfig {
+    /// Mean number of events per second, `≥ 0`.
+    pub rate: f64,
+    /// Range of the signed amplitude per joint (N·m).
+    pub amplitude: UniformRange,
+    /// Range of the duration of a pulse (s), `lo > 0`.
+    pub pulse_duration: UniformRange,
+    /// Probability that an event is a persistent step, in `[0, 1]`.
+    pub step_probability: f64,
+}
+
+impl Default for ImpulsesConfig {
+    fn default() -> Self {
+        Self {
+            rate: 0.2,
+            amplitude: UniformRange::new(-5.0, 5.0),
+            pulse_duration: UniformRange::new(0.01, 0.1),
+            step_probability: 0.25,
+        }
+    }
+}
+
+/// A current-like bias per joint: `o + b sin(2π f t + φ)`, with `o` from
+/// `offset`, `b` from `drift_amplitude`, `f` from `drift_frequency` and `φ`
+/// uniform in `[0, 2π]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BiasConfig {
+    /// Range of the constant offset per joint (N·m).
+    pub offset: UniformRange,
+    /// Range of the drift amplitude per joint (N·m), `lo ≥ 0`.
+    pub drift_amplitude: UniformRange,
+    /// Range of the drift frequency (Hz), `lo ≥ 0`; slow (periods of minutes).
+    pub drift_frequency: UniformRange,
+}
+
+impl Default for BiasConfig {
+    fn default() -> Self {
+        Self {
+            offset: UniformRange::new(-1.0, 1.0),
+            drift_amplitude: UniformRange::new(0.0, 0.5),
+            drift_frequency: UniformRange::new(0.005, 0.05),
+        }
+    }
+}
+
+impl DisturbanceConfig {
+    /// Checks every field; the error names the first offending field by its
+    /// dotted path (`disturbance.sigma[0]`, `disturbance.terms[1].rate`) and
+    /// its value.
+    pub fn validate(&self) -> Result<()> {
+        self.validate_at("disturbance")
+    }
+
+    /// [`DisturbanceConfig::validate`] with the paths below `prefix`.
+    pub(crate) fn validate_at(&self, prefix: &str) -> Result<()> {
+        let f = Fields::new(prefix);
+        match self {
+            Self::None {} | Self::Paper {} => Ok(()),
+            Self::Sines(c) => {
+                f.count("count", c.count)?;
+                f.range("amplitude", c.amplitude, Lower::NonNegative)?;
+                f.range("frequency", c.frequency, Lower::NonNegative)?;
+                f.range("phase", c.phase, Lower::Any)
+            }
+            Self::OrnsteinUhlenbeck(c) => {
+                f.non_negative_pair("sigma", c.sigma)?;
+                f.positive("tau_c", c.tau_c)
+            }
+            Self::Impulses(c) => {
+                f.non_negative("rate", c.rate)?;
+                f.range("amplitude", c.amplitude, Lower::Any)?;
+                f.range("pulse_duration", c.pulse_duration, Lower::Positive)?;
+                f.probability("step_probability", c.step_probability)
+            }
+            Self::Bias(c) => {
+                f.range("offset", c.offset, Lower::Any)?;
+                f.range("drift_amplitude", c.drift_amplitude, Lower::NonNegative)?;
+                f.range("drift_frequency", c.drift_frequency, Lower::NonNegative)
+            }
+            Self::Sum { terms } => terms
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, term)| term.validate_at(&f.path(&format!("terms[{i}]")))),
+        }
+    }
+
+    /// Validates and draws one disturbance over `[0, duration]` s from `rng`.
+    /// Random events (impulses) are drawn up to `duration`; none occur later.
+    pub fn build(&self, duration: f64, rng: &mut ScenarioRng) -> Result<Disturbance> {
+        self.validate()?;
+        check_duration(duration)?;
+        self.build_unchecked(duration, rng)
+    }
+
+    fn build_unchecked(&self, duration: f64, rng: &mut ScenarioRng) -> Result<Disturbance> {
+        Ok(match self {
+            Self::None {} => Disturbance::None,
+            Self::Paper {} => Disturbance::Paper,
+            Self::Sines(c) => Disturbance::Sines(SineOscillator::new(SineSum::draw(
+                &SineDraw {
+                    count: c.count,
+                    amplitude: c.amplitude,
+                    frequency: c.frequency,
+                    phase: c.phase,
+                    offset: None,
+                },
+                rng,
+            ))),
+            Self::OrnsteinUhlenbeck(c) => {
+                Disturbance::OrnsteinUhlenbeck(OrnsteinUhlenbeck::new(c, child_rng(rng)))
+            }
+            Self::Impulses(c) => Disturbance::Impulses(Impulses::draw(c, duration, rng)?),
+            Self::Bias(c) => Disturbance::Bias(SineOscillator::new(SineSum::draw(
+                &SineDraw {
+                    count: 1,
+                    amplitude: c.drift_amplitude,
+                    frequency: c.drift_frequency,
+                    phase: UniformRange::new(0.0, TAU),
+                    offset: Some(c.offset),
+                },
+                rng,
+            ))),
+            Self::Sum { terms } => Disturbance::Sum(
+                terms
+                    .iter()
+                    .map(|term| term.build_unchecked(duration, rng))
+                    .collect::<Result<_>>()?,
+            ),
+        })
+    }
+}
+
+/// A built disturbance. [`Disturbance::sample`] takes non-decreasing times.
+#[derive(Debug, Clone)]
+#[non_exhaustive]
+pub enum Disturbance {
+    /// Zero.
+    None,
+    /// `[sin(0.2π t), sin(0.4π t)]`.
+    Paper,
+    /// A sum of sinusoids per joint.
+    Sines(SineOscillator),
+    /// Ornstein–Uhlenbeck noise.
+    OrnsteinUhlenbeck(OrnsteinUhlenbeck),
+    /// Pre-drawn steps and pulses.
+    Impulses(Impulses),
+    /// Offset plus slow sinusoidal drift.
+    Bias(SineOscillator),
+    /// The sum of the terms.
+    Sum(Vec<Disturbance>),
+}
+
+impl Disturbance {
+    /// The disturbance torque (N·m) at time `t`; `t` must not decrease from
+    /// one call to the next (an earlier `t` returns the current value of the
+    /// stateful parts).
+    #[inline]
+    pub fn sample(&mut self, t: f64) -> Vector2<f64> {
+        match self {
+            Self::None => Vector2::zeros(),
+            Self::Paper => Vector2::new((0.2 * PI * t).sin(), (0.4 * PI * t).sin()),
+            Self::Sines(s) | Self::Bias(s) => s.sample(t),
+            Self::OrnsteinUhlenbeck(ou) => ou.sample(t),
+            Self::Impulses(i) => i.sample(t),
+            Self::Sum(terms) => terms
+                .iter_mut()
+                .fold(Vector2::zeros(), |acc, term| acc + term.sample(t)),
+        }
+    }
+
+    /// Whether the disturbance is a smooth function of time alone (no noise,
+    /// no jumps), so that evaluating it at the RK4 stage times is meaningful.
+    pub fn is_smooth(&self) -> bool {
+        match self {
+            Self::None | Self::Paper | Self::Sines(_) | Self::Bias(_) => true,
+            Self::OrnsteinUhlenbeck(_) | Self::Impulses(_) => false,
+            Self::Sum(terms) => terms.iter().all(Self::is_smooth),
+        }
+    }
+}
+
+/// Ornstein–Uhlenbeck noise per joint, advanced exactly between sample times.
+#[derive(Debug, Clone)]
+pub struct OrnsteinUhlenbeck {
+    sigma: Vector2<f64>,
+    tau_c: f64,
+    /// Current value.
+    x: Vector2<f64>,
+    /// Time of the current value.
+    t: f64,
+    /// Step the transition coefficients below were computed for.
+    dt: f64,
+    /// `e^{−dt/τc}`.
+    decay: f64,
+    /// `σ √(1 − e^{−2 dt/τc})` per joint.
+    diffusion: Vector2<f64>,
+    /// The noise's own generator (boxed: ChaCha8 keeps a 256-byte buffer).
+    rng: Box<ScenarioRng>,
+}
+
+impl OrnsteinUhlenbeck {
+    /// Starts at time 0 from the stationary law `N(0, σ²)`.
+    fn new(c: &OrnsteinUhlenbeckConfig, mut rng: ScenarioRng) -> Self {
+        let sigma = Vector2::from(c.sigma);
+        let xi: [f64; 2] = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
+        Self {
+            sigma,
+            tau_c: c.tau_c,
+            x: sigma.component_mul(&Vector2::from(xi)),
+            t: 0.0,
+            dt: f64::NAN,
+            decay: 0.0,
+            diffusion: Vector2::zeros(),
+            rng: Box::new(rng),
+        }
+    }
+
+    /// The value at `t`, advancing by the exact transition over `t − t_prev`.
+    /// Two exponentials are evaluated only when the step changes (by more
+    /// than one part in 10⁹), so a fixed control tick costs two Gaussian draws.
+    #[inline]
+    pub fn sample(&mut self, t: f64) -> Vector2<f64> {
+        if t.is_nan() || t <= self.t {
+            return self.x;
+        }
+        let dt = t - self.t;
+        let same_step = (dt - self.dt).abs() <= 1e-9 * self.dt;
+        if !same_step {
+            self.dt = dt;
+            self.decay = (-dt / self.tau_c).exp();
+            self.diffusion = self.sigma * (-(-2.0 * dt / self.tau_c).exp_m1()).sqrt();
+        }
+        let xi: [f64; 2] = [
+            self.rng.sample(StandardNormal),
+            self.rng.sample(StandardNormal),
+        ];
+        self.x = self.x * self.decay + self.diffusion.component_mul(&Vector2::from(xi));
+        self.t = t;
+        self.x
+    }
+}
+
+/// Pre-drawn contact loads: a piecewise-constant torque.
+#[derive(Debug, Clone)]
+pub struct Impulses {
+    /// Times at which the value changes, increasing.
+    times: Vec<f64>,
+    /// Value from `times[i]` until `times[i + 1]`; zero before `times[0]`.
+    values: Vec<Vector2<f64>>,
+    /// Number of events drawn.
+    events: usize,
+    /// Index of the interval found last (a hint).
+    cursor: usize,
+}
+
+impl Impulses {
+    fn draw(c: &ImpulsesConfig, duration: f64, rng: &mut ScenarioRng) -> Result<Self> {
+        if c.rate * duration > MAX_PIECES {
+            return Err(Fields::new("").error(
+                "duration",
+                duration,
+                "too many impulse events for disturbance.rate",
+            ));
+        }
+        // (time, change, +1 pulse start / −1 pulse end / 0 step)
+        let mut changes: Vec<(f64, Vector2<f64>, i8)> = Vec::new();
+        let mut events = 0;
+        if c.rate > 0.0 {
+            let mut t = 0.0;
+            loop {
+                let gap: f64 = rng.sample(Exp1);
+                t += gap / c.rate;
+                if t > duration {
+                    break;
+                }
+                events += 1;
+                let amp = Vector2::new(uniform(rng, c.amplitude), uniform(rng, c.amplitude));
+                let step: f64 = rng.random();
+                if step < c.step_probability {
+                    changes.push((t, amp, 0));
+                } else {
+                    let length = uniform(rng, c.pulse_duration);
+                    changes.push((t, amp, 1));
+                    changes.push((t + length, -amp, -1));
+                }
+            }
+        }
+        changes.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut times = Vec::new();
+        let mut values = Vec::new();
+        let (mut steps, mut pulses) = (Vector2::zeros(), Vector2::zeros());
+        let mut active = 0i64;
+        for (i, &(t, change, kind)) in changes.iter().enumerate() {
+            if kind == 0 {
+                steps += change;
+            } else {
+                pulses += change;
+                active += i64::from(kind);
+                if active == 0 {
+                    // Back to the steps alone, exactly (no round-off residue).
+                    pulses = Vector2::zeros();
+                }
+            }
+            if changes.get(i + 1).is_none_or(|next| next.0 > t) {
+                times.push(t);
+                values.push(steps + pulses);
+            }
+        }
+        Ok(Self {
+            times,
+            values,
+            events,
+            cursor: 0,
+        })
+    }
+
+    /// Number of load events drawn over the build duration.
+    pub fn event_count(&self) -> usize {
+        self.events
+    }
+
+    /// The load at `t`.
+    #[inline]
+    pub fn sample(&mut self, t: f64) -> Vector2<f64> {
+        let n = self.times.len();
+        if n == 0 || t.is_nan() || t < self.times[0] {
+            return Vector2::zeros();
+        }
+        let mut i = self.cursor.min(n - 1);
+        if self.times[i] > t {
+            i = self.times.partition_point(|&s| s <= t) - 1;
+        } else {
+            // Non-decreasing times: step forward a little, else search ahead.
+            let mut steps = 0;
+            while i + 1 < n && self.times[i + 1] <= t {
+                i += 1;
+                steps += 1;
+                if steps == 4 {
+                    i += self.times[i + 1..].partition_point(|&s| s <= t);
+                    break;
+                }
+            }
+        }
+        self.cursor = i;
+        self.values[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream_rng;
+
+    fn kinds() -> Vec<DisturbanceConfig> {
+        vec![
+            DisturbanceConfig::None {},
+            DisturbanceConfig::Paper {},
+            DisturbanceConfig::Sines(SinesConfig::default()),
+            DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig::default()),
+            DisturbanceConfig::Impulses(ImpulsesConfig {
+                rate: 2.0,
+                ..Default::default()
+            }),
+            DisturbanceConfig::Bias(BiasConfig::default()),
+            DisturbanceConfig::Sum {
+                terms: vec![
+                    DisturbanceConfig::Sines(SinesConfig::default()),
+                    DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig::default()),
+                    DisturbanceConfig::Impulses(ImpulsesConfig::default()),
+                ],
+            },
+        ]
+    }
+
+    fn run(cfg: &DisturbanceConfig, seed: u64, n: usize, dt: f64) -> Vec<Vector2<f64>> {
+        let mut d = cfg.build(n as f64 * dt, &mut stream_rng(seed, 0)).unwrap();
+        (0..n).map(|i| d.sample(i as f64 * dt)).collect()
+    }
+
+    #[test]
+    fn paper_is_the_formula() {
+        let mut d = DisturbanceConfig::Paper {}
+            .build(10.0, &mut stream_rng(0, 0))
+            .unwrap();
+        for &t in &[0.0, 0.1, 1.0, 2.5, 7.77, 100.0] {
+            let want = Vector2::new((0.2 * PI * t).sin(), (0.4 * PI * t).sin());
+            assert_eq!(d.sample(t), want);
+            assert!((want[0] - (0.2 * std::f64::consts::PI * t).sin()).abs() < 1e-15);
+        }
+        assert_eq!(d.sample(2.5)[0], (0.5 * PI).sin());
+        let mut none = DisturbanceConfig::None {}
+            .build(1.0, &mut stream_rng(0, 0))
+            .unwrap();
+        assert_eq!(none.sample(0.3), Vector2::zeros());
+    }
+
+    #[test]
+    fn seeds_reproduce_and_differ() {
+        for cfg in &kinds()[2..] {
+            assert_eq!(run(cfg, 3, 4000, 0.01), run(cfg, 3, 4000, 0.01), "{cfg:?}");
+            assert_ne!(run(cfg, 3, 4000, 0.01), run(cfg, 4, 4000, 0.01), "{cfg:?}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 16, ..Default::default() })]
+
+        #[test]
+        fn every_seed_reproduces_and_seeds_differ(seed in proptest::prelude::any::<u64>()) {
+            for cfg in &kinds()[2..] {
+                let a = run(cfg, seed, 500, 0.02);
+                proptest::prop_assert_eq!(&a, &run(cfg, seed, 500, 0.02));
+                proptest::prop_assert_ne!(&a, &run(cfg, seed.wrapping_add(1), 500, 0.02));
+            }
+        }
+    }
+
+    #[test]
+    fn same_time_twice_same_value() {
+        for cfg in kinds() {
+            let mut d = cfg.build(50.0, &mut stream_rng(8, 1)).unwrap();
+            for i in 0..3000 {
+                let t = i as f64 * 0.013;
+                let a = d.sample(t);
+                assert_eq!(a, d.sample(t), "{cfg:?} at {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn ou_statistics() {
+        let (sigma, tau_c, dt) = ([0.8, 2.0], 0.05, 0.005);
+        let cfg = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig { sigma, tau_c });
+        let n = 400_000; // 40 000 correlation times
+        let xs = run(&cfg, 17, n, dt);
+        let lag = (tau_c / dt).round() as usize;
+        for j in 0..2 {
+            let mean = xs.iter().map(|x| x[j]).sum::<f64>() / n as f64;
+            let var = xs.iter().map(|x| (x[j] - mean).powi(2)).sum::<f64>() / n as f64;
+            let std = var.sqrt();
+            assert!((std / sigma[j] - 1.0).abs() < 0.03, "joint {j}: std {std}");
+            assert!(mean.abs() < 0.05 * sigma[j], "joint {j}: mean {mean}");
+            let cov = (0..n - lag)
+                .map(|i| (xs[i][j] - mean) * (xs[i + lag][j] - mean))
+                .sum::<f64>()
+                / (n - lag) as f64;
+            let rho = cov / var;
+            assert!((rho - (-1.0f64).exp()).abs() < 0.02, "joint {j}: rho {rho}");
+        }
+        // Independent of the sampling grid in law: a coarser grid, same std.
+        let coarse = run(&cfg, 18, 100_000, 0.02);
+        let std = (coarse.iter().map(|x| x[1] * x[1]).sum::<f64>() / 1e5).sqrt();
+        assert!((std / sigma[1] - 1.0).abs() < 0.04, "coarse std {std}");
+    }
+
+    #[test]
+    fn ou_starts_stationary() {
+        // The value at t = 0 across seeds has std sigma.
+        let cfg = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+            sigma: [1.5, 0.0],
+            tau_c: 1.0,
+        });
+        let x0: Vec<Vector2<f64>> = (0..4000)
+            .map(|s| cfg.build(1.0, &mut stream_rng(s, 0)).unwrap().sample(0.0))
+            .collect();
+        let std = (x0.iter().map(|x| x[0] * x[0]).sum::<f64>() / 4000.0).sqrt();
+        assert!((std / 1.5 - 1.0).abs() < 0.05, "{std}");
+        assert!(x0.iter().all(|x| x[1] == 0.0));
+    }
+
+    #[test]
+    fn poisson_event_count() {
+        let (rate, duration, seeds) = (2.0, 50.0, 200);
+        let cfg = ImpulsesConfig {
+            rate,
+            ..Default::default()
+        };
+        let mut total = 0;
+        for seed in 0..seeds {
+            let imp = Impulses::draw(&cfg, duration, &mut stream_rng(seed, 0)).unwrap();
+            total += imp.event_count();
+        }
+        let mean = total as f64 / seeds as f64;
+        // Expected 100 per seed, standard error of the mean 0.71.
+        assert!((mean - rate * duration).abs() < 3.0, "mean {mean}");
+        let none = Impulses::draw(
+            &ImpulsesConfig {
+                rate: 0.0,
+                ..Default::default()
+            },
+            duration,
+            &mut stream_rng(0, 0),
+        )
+        .unwrap();
+        assert_eq!(none.event_count(), 0);
+    }
+
+    #[test]
+    fn impulses_are_steps_and_pulses() {
+        // Only pulses: the load returns exactly to zero after each one, and
+        // is nonzero only for a short time.
+        let pulses = ImpulsesConfig {
+            rate: 1.0,
+            amplitude: UniformRange::new(1.0, 2.0),
+            pulse_duration: UniformRange::new(0.05, 0.1),
+            step_probability: 0.0,
+        };
+        let mut d = Impulses::draw(&pulses, 100.0, &mut stream_rng(1, 0)).unwrap();
+        let xs: Vec<Vector2<f64>> = (0..100_000).map(|i| d.sample(i as f64 * 1e-3)).collect();
+        let on = xs.iter().filter(|x| x[0] != 0.0).count() as f64 * 1e-3;
+        let expected = d.event_count() as f64 * 0.075;
+        assert!(d.event_count() > 50);
+        assert!(
+            (on - expected).abs() < 0.25 * expected,
+            "on {on} vs {expected}"
+        );
+        assert!(xs.iter().all(|x| x[0] == 0.0 || x[0] >= 1.0));
+        assert_eq!(*xs.last().unwrap(), Vector2::zeros());
+        // Only steps: the load is a staircase that never returns.
+        let steps = ImpulsesConfig {
+            step_probability: 1.0,
+            amplitude: UniformRange::new(1.0, 1.0),
+            ..pulses
+        };
+        let mut d = Impulses::draw(&steps, 100.0, &mut stream_rng(1, 0)).unwrap();
+        let mut last = 0.0;
+        for i in 0..10_000 {
+            let x = d.sample(i as f64 * 0.01)[1];
+            assert!(x >= last && x == x.round());
+            last = x;
+        }
+        assert_eq!(last, d.event_count() as f64);
+        // After the build duration, the value is held.
+        assert_eq!(d.sample(1e6)[1], last);
+    }
+
+    #[test]
+    fn impulses_sample_at_jumps_and_out_of_order() {
+        let cfg = ImpulsesConfig {
+            rate: 5.0,
+            ..Default::default()
+        };
+        let a = Impulses::draw(&cfg, 20.0, &mut stream_rng(2, 0)).unwrap();
+        let mut b = a.clone();
+        let reference = |t: f64| {
+            let i = a.times.partition_point(|&s| s <= t);
+            if i == 0 {
+                Vector2::zeros()
+            } else {
+                a.values[i - 1]
+            }
+        };
+        let mut ts: Vec<f64> = a.times.clone();
+        ts.extend((0..500).map(|i| i as f64 * 0.04));
+        ts.sort_by(f64::total_cmp);
+        for &t in &ts {
+            assert_eq!(b.sample(t), reference(t), "t {t}");
+        }
+        // Out-of-order times (outside the contract) still give the right value.
+        for &t in ts.iter().rev().step_by(7) {
+            assert_eq!(b.sample(t), reference(t), "t {t}");
+        }
+    }
+
+    #[test]
+    fn bias_is_bounded_and_slow() {
+        let cfg = DisturbanceConfig::Bias(BiasConfig::default());
+        for seed in 0..20 {
+            let xs = run(&cfg, seed, 2000, 0.1);
+            for w in xs.windows(2) {
+                assert!(w[0].amax() <= 1.5 + 1e-12);
+                // |ḋ| ≤ 2π · 0.05 · 0.5 ≈ 0.157 N·m/s.
+                assert!((w[1] - w[0]).amax() <= 0.0158);
+            }
+        }
+    }
+
+    #[test]
+    fn sum_adds_its_terms() {
+        let terms = vec![
+            DisturbanceConfig::Paper {},
+            DisturbanceConfig::Bias(BiasConfig::default()),
+        ];
+        let sum = DisturbanceConfig::Sum {
+            terms: terms.clone(),
+        };
+        let mut rng = stream_rng(4, 0);
+        let mut d = sum.build(10.0, &mut rng).unwrap();
+        let mut rng = stream_rng(4, 0);
+        let mut parts: Vec<Disturbance> = terms
+            .iter()
+            .map(|t| t.build(10.0, &mut rng).unwrap())
+            .collect();
+        for i in 0..100 {
+            let t = i as f64 * 0.1;
+            let want = parts[0].sample(t) + parts[1].sample(t);
+            assert_eq!(d.sample(t), want);
+        }
+        let mut empty = DisturbanceConfig::Sum { terms: vec![] }
+            .build(1.0, &mut stream_rng(0, 0))
+            .unwrap();
+        assert_eq!(empty.sample(0.5), Vector2::zeros());
+    }
+
+    #[test]
+    fn smoothness() {
+        let smooth = [true, true, true, false, false, true, false];
+        for (cfg, want) in kinds().iter().zip(smooth) {
+            assert_eq!(
+                cfg.build(1.0, &mut stream_rng(0, 0)).unwrap().is_smooth(),
+                want
+            );
+        }
+    }
+
+    #[test]
+    fn invalid_configs_name_the_field() {
+        let cases: Vec<(DisturbanceConfig, &str)> = vec![
+            (
+                DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                    sigma: [1.0, -1.0],
+                    ..Default::default()
+                }),
+                "`disturbance.sigma[1]` = -1: must be non-negative",
+            ),
+            (
+                DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                    tau_c: 0.0,
+                    ..Default::default()
+                }),
+                "`disturbance.tau_c` = 0: must be positive",
+            ),
+            (
+                DisturbanceConfig::Impulses(ImpulsesConfig {
+                    rate: -0.5,
+                    ..Default::default()
+                }),
+                "`disturbance.rate` = -0.5",
+            ),
+            (
+                DisturbanceConfig::Impulses(ImpulsesConfig {
+                    step_probability: 1.5,
+                    ..Default::default()
+                }),
+                "`disturbance.step_probability` = 1.5: must lie in [0, 1]",
+            ),
+            (
+                DisturbanceConfig::Impulses(ImpulsesConfig {
+                    pulse_duration: UniformRange::new(0.2, 0.1),
+                    ..Default::default()
+                }),
+                "`disturbance.pulse_duration` = 0.2: range lower bound exceeds its upper bound",
+            ),
+            (
+                DisturbanceConfig::Sines(SinesConfig {
+                    count: 0,
+                    ..Default::default()
+                }),
+                "`disturbance.count` = 0",
+            ),
+            (
+                DisturbanceConfig::Sines(SinesConfig {
+                    amplitude: UniformRange::new(-1.0, 1.0),
+                    ..Default::default()
+                }),
+                "`disturbance.amplitude[0]` = -1",
+            ),
+            (
+                DisturbanceConfig::Bias(BiasConfig {
+                    drift_frequency: UniformRange::new(0.0, f64::INFINITY),
+                    ..Default::default()
+                }),
+                "`disturbance.drift_frequency[1]` = inf",
+            ),
+            (
+                DisturbanceConfig::Sum {
+                    terms: vec![
+                        DisturbanceConfig::Paper {},
+                        DisturbanceConfig::Sum {
+                            terms: vec![DisturbanceConfig::OrnsteinUhlenbeck(
+                                OrnsteinUhlenbeckConfig {
+                                    tau_c: f64::NAN,
+                                    ..Default::default()
+                                },
+                            )],
+                        },
+                    ],
+                },
+                "`disturbance.terms[1].terms[0].tau_c` = NaN",
+            ),
+        ];
+        for (cfg, msg) in cases {
+            let err = cfg
+                .build(1.0, &mut stream_rng(0, 0))
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(msg), "{err} does not contain {msg}");
+        }
+        assert!(DisturbanceConfig::Paper {}
+            .build(-1.0, &mut stream_rng(0, 0))
+            .is_err());
+        assert!(DisturbanceConfig::Impulses(ImpulsesConfig {
+            rate: 1e9,
+            ..Default::default()
+        })
+        .build(1e3, &mut stream_rng(0, 0))
+        .is_err());
+    }
+
+    #[test]
+    fn json_forms() {
+        for cfg in kinds() {
+            let json = serde_json::to_string(&cfg).unwrap();
+            let back: DisturbanceConfig = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, cfg, "{json}");
+        }
+        let d: DisturbanceConfig =
+            serde_json::from_str(r#"{"kind": "ornstein_uhlenbeck", "tau_c": 2}"#).unwrap();
+        assert_eq!(
+            d,
+            DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                tau_c: 2.0,
+                ..Default::default()
+            })
+        );
+        for bad in [
+            r#"{"kind": "none", "sigma": 1}"#,
+            r#"{"kind": "paper", "x": 1}"#,
+            r#"{"kind": "sines", "amp": [0, 1]}"#,
+            r#"{"kind": "ornstein_uhlenbeck", "sigma": 1}"#,
+            r#"{"kind": "impulses", "rates": 1}"#,
+            r#"{"kind": "bias", "drift": 1}"#,
+            r#"{"kind": "sum", "terms": [{"kind": "paper"}], "scale": 2}"#,
+            r#"{"kind": "sum"}"#,
+            r#"{"kind": "sum", "terms": [{"kind": "sine"}]}"#,
+            r#"{"kind": "white"}"#,
+        ] {
+            assert!(
+                serde_json::from_str::<DisturbanceConfig>(bad).is_err(),
+                "{bad}"
+            );
+        }
+    }
+}

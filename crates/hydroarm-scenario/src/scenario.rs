@@ -1,0 +1,198 @@
+//! A scenario: one reference trajectory and one disturbance, drawn together.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::disturbance::{
+    Disturbance, DisturbanceConfig, ImpulsesConfig, OrnsteinUhlenbeckConfig, SinesConfig,
+};
+use crate::error::Result;
+use crate::range::UniformRange;
+use crate::reference::{RandomSplineConfig, RefSample, Reference, ReferenceConfig};
+use crate::rng::{child_rng, ScenarioRng};
+
+/// What an episode tracks and what disturbs it. The `Default` is
+/// [`ScenarioConfig::paper`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// The reference trajectory `θd(t)`.
+    pub reference: ReferenceConfig,
+    /// The disturbance torque `d_w(t)`.
+    pub disturbance: DisturbanceConfig,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl ScenarioConfig {
+    /// The paper's scenario: `θd = [sin t, sin t]`,
+    /// `d_w = [sin(0.2π t), sin(0.4π t)]`.
+    pub fn paper() -> Self {
+        Self {
+            reference: ReferenceConfig::Paper {},
+            disturbance: DisturbanceConfig::Paper {},
+        }
+    }
+
+    /// Random tracking: a random C² spline reference (`|θd| ≤ 1.2` rad,
+    /// `|θ̇d| ≤ 2` rad/s, `|θ̈d| ≤ 5` rad/s²) under three sinusoids per joint
+    /// (0.2–1 N·m, 0.05–1 Hz), Ornstein–Uhlenbeck noise (σ = 0.5 N·m,
+    /// τc = 0.2 s) and occasional contact loads (0.1 events/s, ±3 N·m, pulses
+    /// of 20–200 ms, one in five a step). Within reach of the FTESO-GFTSMC
+    /// baseline at `|τ| ≤ 50` N·m.
+    pub fn random_tracking() -> Self {
+        Self {
+            reference: ReferenceConfig::RandomSpline(RandomSplineConfig::default()),
+            disturbance: DisturbanceConfig::Sum {
+                terms: vec![
+                    DisturbanceConfig::Sines(SinesConfig {
+                        count: 3,
+                        amplitude: UniformRange::new(0.2, 1.0),
+                        frequency: UniformRange::new(0.05, 1.0),
+                        phase: UniformRange::new(0.0, std::f64::consts::TAU),
+                    }),
+                    DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                        sigma: [0.5, 0.5],
+                        tau_c: 0.2,
+                    }),
+                    DisturbanceConfig::Impulses(ImpulsesConfig {
+                        rate: 0.1,
+                        amplitude: UniformRange::new(-3.0, 3.0),
+                        pulse_duration: UniformRange::new(0.02, 0.2),
+                        step_probability: 0.2,
+                    }),
+                ],
+            },
+        }
+    }
+
+    /// Checks both parts; errors name the field as `reference.…` or
+    /// `disturbance.…`.
+    pub fn validate(&self) -> Result<()> {
+        self.reference.validate_at("reference")?;
+        self.disturbance.validate_at("disturbance")
+    }
+}
+
+/// A built scenario: sample the reference at any time, the disturbance at
+/// non-decreasing times.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The reference trajectory.
+    pub reference: Reference,
+    /// The disturbance torque.
+    pub disturbance: Disturbance,
+}
+
+impl Scenario {
+    /// Validates `config` and draws a scenario over `[0, duration]` s.
+    ///
+    /// The reference and the disturbance each draw from their own generator
+    /// derived from `rng` (in that order), so changing one part of the config
+    /// does not change the realisation of the other.
+    pub fn new(config: &ScenarioConfig, duration: f64, rng: &mut ScenarioRng) -> Result<Self> {
+        config.validate()?;
+        let mut reference_rng = child_rng(rng);
+        let mut disturbance_rng = child_rng(rng);
+        Ok(Self {
+            reference: config.reference.build(duration, &mut reference_rng)?,
+            disturbance: config.disturbance.build(duration, &mut disturbance_rng)?,
+        })
+    }
+
+    /// `θd`, `θ̇d`, `θ̈d` at `t`.
+    #[inline]
+    pub fn sample_reference(&self, t: f64) -> RefSample {
+        self.reference.sample(t)
+    }
+
+    /// The disturbance torque at `t` (non-decreasing from call to call).
+    #[inline]
+    pub fn sample_disturbance(&mut self, t: f64) -> Vector2<f64> {
+        self.disturbance.sample(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream_rng;
+
+    #[test]
+    fn default_is_the_paper() {
+        let mut s = Scenario::new(&ScenarioConfig::default(), 10.0, &mut stream_rng(0, 0)).unwrap();
+        let t: f64 = 1.3;
+        assert_eq!(
+            s.sample_reference(t).theta_d,
+            Vector2::new(t.sin(), t.sin())
+        );
+        let pi = std::f64::consts::PI;
+        assert_eq!(
+            s.sample_disturbance(t),
+            Vector2::new((0.2 * pi * t).sin(), (0.4 * pi * t).sin())
+        );
+    }
+
+    fn rollout(config: &ScenarioConfig, seed: u64, stream: u64) -> Vec<(RefSample, Vector2<f64>)> {
+        let mut s = Scenario::new(config, 30.0, &mut stream_rng(seed, stream)).unwrap();
+        (0..3000)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                (s.sample_reference(t), s.sample_disturbance(t))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn random_tracking_reproduces_and_varies() {
+        let c = ScenarioConfig::random_tracking();
+        assert_eq!(rollout(&c, 1, 0), rollout(&c, 1, 0));
+        assert_ne!(rollout(&c, 1, 0), rollout(&c, 1, 1));
+        assert_ne!(rollout(&c, 1, 0), rollout(&c, 2, 0));
+        // Moderate magnitudes: a few N·m.
+        let peak = rollout(&c, 1, 0)
+            .iter()
+            .map(|(_, d)| d.amax())
+            .fold(0.0, f64::max);
+        assert!(peak > 0.3 && peak < 15.0, "{peak}");
+    }
+
+    #[test]
+    fn parts_draw_from_their_own_streams() {
+        let a = ScenarioConfig::random_tracking();
+        let mut b = a.clone();
+        b.reference = ReferenceConfig::Paper {};
+        let (ra, rb) = (rollout(&a, 5, 0), rollout(&b, 5, 0));
+        assert!(ra.iter().zip(&rb).all(|(x, y)| x.1 == y.1));
+        assert!(ra.iter().zip(&rb).any(|(x, y)| x.0 != y.0));
+    }
+
+    #[test]
+    fn json_round_trip_and_errors() {
+        for c in [ScenarioConfig::paper(), ScenarioConfig::random_tracking()] {
+            let json = serde_json::to_string_pretty(&c).unwrap();
+            assert_eq!(serde_json::from_str::<ScenarioConfig>(&json).unwrap(), c);
+        }
+        assert_eq!(
+            serde_json::from_str::<ScenarioConfig>("{}").unwrap(),
+            ScenarioConfig::paper()
+        );
+        assert!(serde_json::from_str::<ScenarioConfig>(
+            r#"{"reference": {"kind": "paper"}, "seed": 1}"#
+        )
+        .is_err());
+        let bad: ScenarioConfig = serde_json::from_str(
+            r#"{"disturbance": {"kind": "sum", "terms": [{"kind": "impulses", "rate": -1}]}}"#,
+        )
+        .unwrap();
+        let err = Scenario::new(&bad, 1.0, &mut stream_rng(0, 0)).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "invalid scenario parameter `disturbance.terms[0].rate` = -1: must be non-negative"
+        );
+    }
+}
