@@ -1,1 +1,30 @@
-//! (in progress)
+//! Closed-loop simulation and the vectorised RL environment of the two-link
+//! underwater manipulator.
+//!
+//! - [`tick`]: the one control tick of MODEL.md §5 (measure, observe,
+//!   command, limit, observer step, plant RK4), shared by everything below.
+//! - [`evaluate()`]: a baseline on a scenario, with traces and the metrics of
+//!   MODEL.md §7 (the paper's experiment).
+//! - [`VecEnv`]: N environments stepped together, direct or residual control
+//!   over a baseline, with observations, rewards, termination, autoreset and
+//!   episode metrics.
+#![warn(missing_docs)]
+
+mod config;
+mod error;
+mod evaluate;
+mod metrics;
+pub mod tick;
+mod vec_env;
+
+pub use config::{
+    Autoreset, Control, EnvConfig, InitialState, ObservationConfig, Randomization, Range,
+    RewardConfig,
+};
+pub use error::{EnvError, Result};
+pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};
+pub use metrics::{Metrics, MetricsAccumulator, Sample};
+pub use vec_env::{
+    Buffers, Divergence, Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES, RENDER_WIDTH,
+    REWARD_TERMS,
+};

@@ -1,0 +1,48 @@
+//! One 20 s paper-scenario run of the proposed controller (200,000 ticks) and
+//! batched stepping.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hydroarm_control::BaselineConfig;
+use hydroarm_env::{evaluate, Buffers, Control, EnvConfig, EvaluateConfig, VecEnv};
+
+fn paper(c: &mut Criterion) {
+    let mut group = c.benchmark_group("paper");
+    group.sample_size(10);
+    for name in ["fteso-gftsmc", "eso-gftsmc"] {
+        let config = EvaluateConfig {
+            baseline: BaselineConfig::from_name(name).unwrap(),
+            ..Default::default()
+        };
+        group.bench_function(format!("evaluate_20s/{name}"), |b| {
+            b.iter(|| evaluate(black_box(&config)).unwrap())
+        });
+    }
+    group.finish();
+}
+
+fn vec_env(c: &mut Criterion) {
+    let mut group = c.benchmark_group("vec_env");
+    group.sample_size(10);
+    for (n, frame_skip) in [(1usize, 1u32), (1, 100), (256, 100)] {
+        for control in [Control::Direct, Control::Residual] {
+            let config = EnvConfig {
+                control,
+                frame_skip,
+                ..EnvConfig::default()
+            };
+            let mut env = VecEnv::new(config, n).unwrap();
+            let mut buf = Buffers::for_env(&env);
+            env.reset(Some(0), None, None, buf.outputs()).unwrap();
+            let actions = vec![0.0; 2 * n];
+            group.bench_function(format!("step/{control:?}/n{n}/skip{frame_skip}"), |b| {
+                b.iter(|| env.step(black_box(&actions), buf.outputs()).unwrap())
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, paper, vec_env);
+criterion_main!(benches);

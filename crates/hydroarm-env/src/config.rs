@@ -1,0 +1,371 @@
+//! Configuration of the vectorised environment. One serde struct; every field
+//! is a keyword argument of `gymnasium.make` on the Python side.
+
+use hydroarm_control::{BaselineConfig, LimiterParams, Velocity};
+use hydroarm_plant::PlantParams;
+use hydroarm_scenario::{DisturbanceConfig, ReferenceConfig, ScenarioConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check, invalid, Result};
+
+/// How the agent's action becomes the commanded torque.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Control {
+    /// `τw = a · φ`: the agent is the controller.
+    #[default]
+    Direct,
+    /// `τw = baseline τw + a · residual_scale`: the agent corrects the baseline.
+    Residual,
+}
+
+/// What happens to an environment whose episode ended (Gymnasium's modes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Autoreset {
+    /// The step after the last one resets it (its action is ignored) and
+    /// returns the first observation with zero reward.
+    #[default]
+    NextStep,
+    /// The last step resets it at once: it returns the first observation of
+    /// the next episode and keeps the final observation and info apart.
+    SameStep,
+    /// It is not reset; stepping it before `reset` is an error.
+    Disabled,
+}
+
+/// A closed range `[lo, hi]` drawn uniformly once per episode.
+pub type Range = [f64; 2];
+
+/// Per-episode uniform ranges of the true plant's parameters; `None` keeps
+/// the value of `plant`. The baseline's nominal model is not randomised.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Randomization {
+    /// Drag coefficient range.
+    pub cd: Option<Range>,
+    /// Added-mass coefficient range.
+    pub cm: Option<Range>,
+    /// Tip payload range (kg).
+    pub payload_mass: Option<Range>,
+    /// Link 1 mass range (kg).
+    pub m1: Option<Range>,
+    /// Link 2 mass range (kg).
+    pub m2: Option<Range>,
+    /// Water density range (kg/m³).
+    pub rho: Option<Range>,
+}
+
+/// Where an episode starts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitialState {
+    /// Whether the ranges are offsets from the reference at `t = 0`
+    /// (`θ = θd(0) + δθ`, `θ̇ = θ̇d(0) + δθ̇`) or absolute values.
+    pub relative_to_reference: bool,
+    /// Angle range (rad), both joints.
+    pub theta: Range,
+    /// Rate range (rad/s), both joints.
+    pub theta_dot: Range,
+}
+
+impl Default for InitialState {
+    fn default() -> Self {
+        Self {
+            relative_to_reference: true,
+            theta: [-0.05, 0.05],
+            theta_dot: [-0.1, 0.1],
+        }
+    }
+}
+
+/// Observation scaling and options.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObservationConfig {
+    /// Divides the tracking error `θd − y` (rad).
+    pub error_scale: f64,
+    /// Divides the error rate and the velocity estimate (rad/s).
+    pub velocity_scale: f64,
+    /// Divides `θd` (rad).
+    pub angle_scale: f64,
+    /// Divides `θ̈d` (rad/s²).
+    pub acceleration_scale: f64,
+    /// Divides the disturbance estimate `x̂3` (rad/s²).
+    pub disturbance_scale: f64,
+    /// Appends the true state `θ, θ̇ / velocity_scale`.
+    pub privileged: bool,
+}
+
+impl Default for ObservationConfig {
+    fn default() -> Self {
+        Self {
+            error_scale: 0.01,
+            velocity_scale: 2.0,
+            angle_scale: 1.0,
+            acceleration_scale: 5.0,
+            disturbance_scale: 50.0,
+            privileged: false,
+        }
+    }
+}
+
+/// Reward weights: per agent step,
+/// `r = −Σ_j mean|e_j| / e_scale − w_u Σ_j mean (τ_j/φ)² − w_da Σ_j (a_j − a_prev,j)²`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Error scale `e_scale` (rad).
+    pub e_scale: f64,
+    /// Torque weight `w_u`.
+    pub w_u: f64,
+    /// Action-rate weight `w_da`.
+    pub w_da: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            e_scale: 1e-3,
+            w_u: 0.01,
+            w_da: 0.01,
+        }
+    }
+}
+
+/// The whole environment configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// Control period of the observer and baseline (s).
+    pub dt_ctrl: f64,
+    /// Control ticks per agent step (the action is held for these).
+    pub frame_skip: u32,
+    /// RK4 steps of the plant per control tick.
+    pub n_sub: u32,
+    /// Episode length (s); the episode is truncated after it.
+    pub duration: f64,
+    /// Direct or residual control.
+    pub control: Control,
+    /// The baseline's name (`list_baselines()`); it runs in both modes.
+    pub baseline: String,
+    /// Residual torque per unit action (N·m).
+    pub residual_scale: f64,
+    /// The limiter's ramp and bound `φ` (N·m); `φ` also scales direct actions.
+    pub limiter: LimiterParams,
+    /// Velocity signal of the baseline's error rate.
+    pub velocity: Velocity,
+    /// The reference generator.
+    pub reference: ReferenceConfig,
+    /// The disturbance generator.
+    pub disturbance: DisturbanceConfig,
+    /// Standard deviation of the sensor noise on θ (rad).
+    pub sensor_noise: f64,
+    /// The true plant (before randomisation).
+    pub plant: PlantParams,
+    /// The baseline's nominal model; stays fixed under randomisation.
+    pub nominal: PlantParams,
+    /// Domain randomisation of the true plant.
+    pub randomize: Randomization,
+    /// Initial-state distribution.
+    pub initial_state: InitialState,
+    /// Observation options.
+    pub observation: ObservationConfig,
+    /// Reward weights.
+    pub reward: RewardConfig,
+    /// An episode terminates when any `|θd − θ|` exceeds this (rad).
+    pub max_error: f64,
+    /// Autoreset mode.
+    pub autoreset: Autoreset,
+    /// Threads stepping the batch: 0 uses rayon's global pool, 1 steps serially.
+    pub num_threads: usize,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        let scenario = ScenarioConfig::random_tracking();
+        Self {
+            dt_ctrl: 1e-4,
+            frame_skip: 100,
+            n_sub: 1,
+            duration: 10.0,
+            control: Control::Direct,
+            baseline: "fteso-gftsmc".to_owned(),
+            residual_scale: 5.0,
+            limiter: LimiterParams::default(),
+            velocity: Velocity::default(),
+            reference: scenario.reference,
+            disturbance: scenario.disturbance,
+            sensor_noise: 0.0,
+            plant: PlantParams::default(),
+            nominal: PlantParams::default(),
+            randomize: Randomization::default(),
+            initial_state: InitialState::default(),
+            observation: ObservationConfig::default(),
+            reward: RewardConfig::default(),
+            max_error: 1.0,
+            autoreset: Autoreset::NextStep,
+            num_threads: 1,
+        }
+    }
+}
+
+impl EnvConfig {
+    /// The paper's scenario (θd = sin t, the paper's disturbance, zero initial
+    /// state, 20 s) with the given control mode.
+    pub fn paper(control: Control) -> Self {
+        let scenario = ScenarioConfig::paper();
+        Self {
+            control,
+            duration: 20.0,
+            reference: scenario.reference,
+            disturbance: scenario.disturbance,
+            initial_state: InitialState {
+                relative_to_reference: false,
+                theta: [0.0, 0.0],
+                theta_dot: [0.0, 0.0],
+            },
+            ..Self::default()
+        }
+    }
+
+    /// Agent steps per episode.
+    pub fn episode_steps(&self) -> u64 {
+        ((self.duration / (self.dt_ctrl * self.frame_skip as f64)).round() as u64).max(1)
+    }
+
+    /// The baseline configuration this environment runs.
+    pub fn baseline_config(&self) -> Result<BaselineConfig> {
+        let mut b = BaselineConfig::from_name(&self.baseline)?;
+        b.limiter = self.limiter;
+        b.velocity = self.velocity;
+        b.nominal = self.nominal;
+        Ok(b)
+    }
+
+    /// The scenario configuration.
+    pub fn scenario(&self) -> ScenarioConfig {
+        ScenarioConfig {
+            reference: self.reference.clone(),
+            disturbance: self.disturbance.clone(),
+        }
+    }
+
+    /// Checks every field; the error names the field (as a dotted path) and the value.
+    pub fn validate(&self) -> Result<()> {
+        check(
+            "dt_ctrl",
+            self.dt_ctrl,
+            self.dt_ctrl > 0.0 && self.dt_ctrl <= 0.1,
+            "must be in (0, 0.1] s",
+        )?;
+        if self.frame_skip == 0 {
+            return Err(invalid("frame_skip", 0, "must be at least 1"));
+        }
+        if self.n_sub == 0 {
+            return Err(invalid("n_sub", 0, "must be at least 1"));
+        }
+        check(
+            "duration",
+            self.duration,
+            self.duration > 0.0,
+            "must be positive",
+        )?;
+        check(
+            "residual_scale",
+            self.residual_scale,
+            self.residual_scale >= 0.0,
+            "must not be negative",
+        )?;
+        check(
+            "sensor_noise",
+            self.sensor_noise,
+            self.sensor_noise >= 0.0,
+            "must not be negative",
+        )?;
+        check(
+            "max_error",
+            self.max_error,
+            self.max_error > 0.0,
+            "must be positive",
+        )?;
+        let o = &self.observation;
+        for (field, v) in [
+            ("observation.error_scale", o.error_scale),
+            ("observation.velocity_scale", o.velocity_scale),
+            ("observation.angle_scale", o.angle_scale),
+            ("observation.acceleration_scale", o.acceleration_scale),
+            ("observation.disturbance_scale", o.disturbance_scale),
+        ] {
+            check(field, v, v > 0.0, "must be positive")?;
+        }
+        let r = &self.reward;
+        check(
+            "reward.e_scale",
+            r.e_scale,
+            r.e_scale > 0.0,
+            "must be positive",
+        )?;
+        check("reward.w_u", r.w_u, r.w_u >= 0.0, "must not be negative")?;
+        check("reward.w_da", r.w_da, r.w_da >= 0.0, "must not be negative")?;
+        let range = |field: &str, r: Range| -> Result<()> {
+            check(&format!("{field}[0]"), r[0], true, "")?;
+            check(
+                &format!("{field}[1]"),
+                r[1],
+                r[0] <= r[1],
+                "must not be below the range's lower end",
+            )
+        };
+        range("initial_state.theta", self.initial_state.theta)?;
+        range("initial_state.theta_dot", self.initial_state.theta_dot)?;
+        let z = &self.randomize;
+        for (field, r) in [
+            ("randomize.cd", z.cd),
+            ("randomize.cm", z.cm),
+            ("randomize.payload_mass", z.payload_mass),
+            ("randomize.m1", z.m1),
+            ("randomize.m2", z.m2),
+            ("randomize.rho", z.rho),
+        ] {
+            if let Some(r) = r {
+                range(field, r)?;
+            }
+        }
+        // Every corner of the randomised plant must be a valid plant.
+        for corner in 0..64u32 {
+            let pick = |r: Option<Range>, bit: u32, base: f64| {
+                r.map_or(base, |r| r[((corner >> bit) & 1) as usize])
+            };
+            let p = &self.plant;
+            let params = PlantParams {
+                cd: pick(z.cd, 0, p.cd),
+                cm: pick(z.cm, 1, p.cm),
+                payload_mass: pick(z.payload_mass, 2, p.payload_mass),
+                m1: pick(z.m1, 3, p.m1),
+                m2: pick(z.m2, 4, p.m2),
+                rho: pick(z.rho, 5, p.rho),
+                ..*p
+            };
+            params.validate().map_err(|e| prefix("plant", e.into()))?;
+        }
+        self.nominal
+            .validate()
+            .map_err(|e| prefix("nominal", e.into()))?;
+        hydroarm_control::Baseline::new(self.baseline_config()?)?;
+        self.scenario().validate()?;
+        Ok(())
+    }
+}
+
+/// Puts `section.` before the field of a plant-parameter error.
+fn prefix(section: &str, e: crate::EnvError) -> crate::EnvError {
+    match e {
+        crate::EnvError::Plant(hydroarm_plant::PlantError::InvalidParameter {
+            field,
+            value,
+            reason,
+        }) => invalid(&format!("{section}.{field}"), value, reason),
+        other => other,
+    }
+}

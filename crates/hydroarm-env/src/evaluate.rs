@@ -1,0 +1,267 @@
+//! Closed-loop simulation of a baseline on a scenario, with traces and the
+//! metrics of MODEL.md §7: the paper's experiment.
+//!
+//! It runs the kernel of [`crate::tick`], the same one every environment of
+//! [`crate::VecEnv`] runs, so a residual environment with zero actions
+//! reproduces it bit for bit.
+
+use hydroarm_control::{Baseline, BaselineConfig};
+use hydroarm_plant::{Plant, PlantParams, State};
+use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check, invalid, Result};
+use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::tick::{final_record, tick, Drive, Lane, LoopSettings, TickOutcome, TickRecord};
+
+/// One closed-loop run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvaluateConfig {
+    /// The controller (its nominal model included).
+    pub baseline: BaselineConfig,
+    /// Reference and disturbance.
+    pub scenario: ScenarioConfig,
+    /// The true plant.
+    pub plant: PlantParams,
+    /// Control period (s).
+    pub dt_ctrl: f64,
+    /// RK4 steps per control period.
+    pub n_sub: u32,
+    /// Length of the run (s).
+    pub duration: f64,
+    /// Seed of the scenario's and the sensor noise's random stream.
+    pub seed: u64,
+    /// Standard deviation of the sensor noise on θ (rad).
+    pub sensor_noise: f64,
+    /// Initial state `[θ1, θ2, θ̇1, θ̇2]`.
+    pub initial_state: [f64; 4],
+}
+
+impl Default for EvaluateConfig {
+    fn default() -> Self {
+        Self {
+            baseline: BaselineConfig::default(),
+            scenario: ScenarioConfig::paper(),
+            plant: PlantParams::default(),
+            dt_ctrl: 1e-4,
+            n_sub: 1,
+            duration: 20.0,
+            seed: 0,
+            sensor_noise: 0.0,
+            initial_state: [0.0; 4],
+        }
+    }
+}
+
+impl EvaluateConfig {
+    /// Number of control periods; the run has `ticks() + 1` samples, `t = T` included.
+    pub fn ticks(&self) -> u64 {
+        (self.duration / self.dt_ctrl).round() as u64
+    }
+
+    /// Checks the run's own fields (the parts are checked when built).
+    pub fn validate(&self) -> Result<()> {
+        check(
+            "dt_ctrl",
+            self.dt_ctrl,
+            self.dt_ctrl > 0.0,
+            "must be positive",
+        )?;
+        check(
+            "duration",
+            self.duration,
+            self.duration > 0.0,
+            "must be positive",
+        )?;
+        check(
+            "sensor_noise",
+            self.sensor_noise,
+            self.sensor_noise >= 0.0,
+            "must not be negative",
+        )?;
+        if self.n_sub == 0 {
+            return Err(invalid("n_sub", 0, "must be at least 1"));
+        }
+        if self.ticks() > 100_000_000 {
+            return Err(invalid(
+                "duration",
+                self.duration,
+                "needs more than 1e8 control ticks",
+            ));
+        }
+        for (i, v) in self.initial_state.iter().enumerate() {
+            check(&format!("initial_state[{i}]"), *v, true, "")?;
+        }
+        Ok(())
+    }
+}
+
+/// Named per-tick traces of one run; vector quantities are stored row-major,
+/// two values (joint 1, joint 2) per tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Traces {
+    /// Control period of the run (s).
+    pub dt_ctrl: f64,
+    /// `t_k` (s).
+    pub t: Vec<f64>,
+    /// Per-tick vectors, by name: `theta, theta_dot, theta_d, theta_d_dot,
+    /// theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau`.
+    pub columns: Vec<(&'static str, Vec<f64>)>,
+}
+
+/// Names of the vector traces, in [`Traces::columns`] order.
+pub const TRACE_NAMES: [&str; 12] = [
+    "theta",
+    "theta_dot",
+    "theta_d",
+    "theta_d_dot",
+    "theta_d_ddot",
+    "xhat1",
+    "xhat2",
+    "xhat3",
+    "x3",
+    "d",
+    "tau_w",
+    "tau",
+];
+
+impl Traces {
+    fn with_capacity(n: usize, dt_ctrl: f64) -> Self {
+        Self {
+            dt_ctrl,
+            t: Vec::with_capacity(n),
+            columns: TRACE_NAMES
+                .iter()
+                .map(|&name| (name, Vec::with_capacity(2 * n)))
+                .collect(),
+        }
+    }
+
+    fn push(&mut self, r: &TickRecord) {
+        self.t.push(r.t);
+        let values = [
+            r.state.theta,
+            r.state.theta_dot,
+            r.reference.theta_d,
+            r.reference.theta_d_dot,
+            r.reference.theta_d_ddot,
+            r.xhat.xhat1,
+            r.xhat.xhat2,
+            r.xhat.xhat3,
+            r.x3,
+            r.d,
+            r.tau_w,
+            r.tau,
+        ];
+        for ((_, column), v) in self.columns.iter_mut().zip(values) {
+            column.extend_from_slice(v.as_slice());
+        }
+    }
+
+    /// The trace called `name`.
+    pub fn get(&self, name: &str) -> Option<&[f64]> {
+        self.columns
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// The metrics over the samples with `t ≥ t0` (up to rounding of `t0` to a tick).
+    pub fn metrics(&self, t0: f64) -> Metrics {
+        let first = ((t0 / self.dt_ctrl).ceil().max(0.0) as usize).min(self.len());
+        let col = |name| self.get(name).expect("every trace is recorded");
+        let (theta, theta_dot, theta_d) = (col("theta"), col("theta_dot"), col("theta_d"));
+        let (xhat1, xhat2, xhat3, x3, tau) = (
+            col("xhat1"),
+            col("xhat2"),
+            col("xhat3"),
+            col("x3"),
+            col("tau"),
+        );
+        let mut acc = MetricsAccumulator::default();
+        for k in first..self.len() {
+            let pair = |v: &[f64]| [v[2 * k], v[2 * k + 1]];
+            let diff = |a: &[f64], b: &[f64]| [a[2 * k] - b[2 * k], a[2 * k + 1] - b[2 * k + 1]];
+            acc.add(
+                &crate::metrics::Sample {
+                    tracking: diff(theta_d, theta),
+                    observer_angle: diff(xhat1, theta),
+                    observer_velocity: diff(xhat2, theta_dot),
+                    observer_disturbance: diff(xhat3, x3),
+                    tau: pair(tau),
+                    theta_dot: pair(theta_dot),
+                },
+                self.dt_ctrl,
+            );
+        }
+        acc.finish()
+    }
+}
+
+/// The outcome of [`evaluate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// Every tick's record.
+    pub traces: Traces,
+    /// Whether the run stopped early because its state stopped being finite.
+    pub diverged: bool,
+}
+
+/// Runs one closed loop of a baseline for `config.duration` and records every tick.
+pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
+    config.validate()?;
+    let baseline = Baseline::new(config.baseline)?;
+    let plant = Plant::new(config.plant)?;
+    let mut rng = stream_rng(config.seed, 0);
+    let mut scenario = Scenario::new(&config.scenario, config.duration, &mut rng)?;
+    let settings = LoopSettings {
+        dt_ctrl: config.dt_ctrl,
+        n_sub: config.n_sub,
+        sensor_noise: config.sensor_noise,
+    };
+    let ticks = config.ticks();
+    let mut traces = Traces::with_capacity(ticks as usize + 1, config.dt_ctrl);
+    let mut lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);
+    let drive = Drive::Baseline;
+    for _ in 0..ticks {
+        let (record, outcome) = tick(
+            &settings,
+            &baseline,
+            &plant,
+            &mut scenario,
+            &mut rng,
+            &drive,
+            &mut lane,
+        );
+        traces.push(&record);
+        if outcome == TickOutcome::NonFinite {
+            return Ok(Evaluation {
+                traces,
+                diverged: true,
+            });
+        }
+    }
+    traces.push(&final_record(
+        &settings,
+        &baseline,
+        &plant,
+        &mut scenario,
+        &drive,
+        &lane,
+    ));
+    Ok(Evaluation {
+        traces,
+        diverged: false,
+    })
+}

@@ -1,0 +1,307 @@
+//! The vectorised environment: determinism across batch sizes and threads,
+//! parity with `evaluate`, autoreset, bad input, divergence.
+
+use hydroarm_env::{
+    evaluate, Autoreset, Buffers, Control, Divergence, EnvConfig, EvaluateConfig, VecEnv,
+};
+use hydroarm_scenario::DisturbanceConfig;
+
+fn rollout(config: &EnvConfig, n: usize, steps: usize, seed: u64) -> Vec<(Vec<f32>, Vec<f64>)> {
+    let mut env = VecEnv::new(config.clone(), n).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(seed), None, None, buf.outputs()).unwrap();
+    let mut out = vec![(buf.obs.clone(), buf.rewards.clone())];
+    for k in 0..steps {
+        let actions: Vec<f64> = (0..2 * n)
+            .map(|i| ((k * 7 + i * 3) as f64 * 0.37).sin() * 0.3)
+            .collect();
+        env.step(&actions, buf.outputs()).unwrap();
+        out.push((buf.obs.clone(), buf.rewards.clone()));
+    }
+    out
+}
+
+fn short(control: Control) -> EnvConfig {
+    EnvConfig {
+        control,
+        duration: 0.2,
+        frame_skip: 20,
+        ..EnvConfig::default()
+    }
+}
+
+#[test]
+fn thread_count_does_not_change_a_bit() {
+    for control in [Control::Direct, Control::Residual] {
+        let serial = rollout(
+            &EnvConfig {
+                num_threads: 1,
+                ..short(control)
+            },
+            8,
+            25,
+            3,
+        );
+        let threaded = rollout(
+            &EnvConfig {
+                num_threads: 2,
+                ..short(control)
+            },
+            8,
+            25,
+            3,
+        );
+        assert_eq!(serial, threaded);
+    }
+}
+
+#[test]
+fn environment_i_of_a_batch_equals_a_single_env_seeded_seed_plus_i() {
+    let config = short(Control::Residual);
+    let n = 4;
+    let batch = rollout(&config, n, 25, 10);
+    let d = VecEnv::new(config.clone(), 1).unwrap().obs_dim();
+    for i in 0..n {
+        // The single env gets the same actions as env i of the batch did.
+        let mut env = VecEnv::new(config.clone(), 1).unwrap();
+        let mut buf = Buffers::for_env(&env);
+        env.reset(Some(10 + i as u64), None, None, buf.outputs())
+            .unwrap();
+        assert_eq!(&batch[0].0[d * i..d * (i + 1)], &buf.obs[..]);
+        for k in 0..25 {
+            let actions: Vec<f64> = (2 * i..2 * i + 2)
+                .map(|c| ((k * 7 + c * 3) as f64 * 0.37).sin() * 0.3)
+                .collect();
+            env.step(&actions, buf.outputs()).unwrap();
+            assert_eq!(
+                &batch[k + 1].0[d * i..d * (i + 1)],
+                &buf.obs[..],
+                "env {i} step {k}"
+            );
+            assert_eq!(batch[k + 1].1[i], buf.rewards[0]);
+        }
+    }
+}
+
+#[test]
+fn different_seeds_differ() {
+    let a = rollout(&short(Control::Direct), 2, 5, 1);
+    let b = rollout(&short(Control::Direct), 2, 5, 2);
+    assert_ne!(a, b);
+}
+
+#[test]
+fn residual_with_zero_action_reproduces_evaluate() {
+    let config = EnvConfig {
+        duration: 0.5,
+        frame_skip: 50,
+        ..EnvConfig::paper(Control::Residual)
+    };
+    let mut env = VecEnv::new(config.clone(), 1).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(0), None, None, buf.outputs()).unwrap();
+    let eval = evaluate(&EvaluateConfig {
+        duration: 0.5,
+        seed: 0,
+        ..Default::default()
+    })
+    .unwrap();
+    let theta = eval.traces.get("theta").unwrap();
+    let theta_dot = eval.traces.get("theta_dot").unwrap();
+    for k in 0..env.episode_steps() as usize {
+        env.step(&[0.0, 0.0], buf.outputs()).unwrap();
+        let s = env.state(0).to_array();
+        let tick = (k + 1) * 50;
+        assert_eq!(
+            s,
+            [
+                theta[2 * tick],
+                theta[2 * tick + 1],
+                theta_dot[2 * tick],
+                theta_dot[2 * tick + 1]
+            ],
+            "step {k}"
+        );
+    }
+    assert!(buf.truncated[0]);
+    // The episode's metrics cover its ticks, [0, T).
+    let m = env.episode_metrics(0);
+    assert_eq!(m.samples, 5000);
+    let mut trimmed = eval.traces.clone();
+    trimmed.t.pop();
+    for (_, c) in trimmed.columns.iter_mut() {
+        c.truncate(c.len() - 2);
+    }
+    assert_eq!(m, trimmed.metrics(0.0));
+}
+
+#[test]
+fn non_finite_or_misshapen_actions_leave_the_state_untouched() {
+    let mut env = VecEnv::new(short(Control::Direct), 2).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(0), None, None, buf.outputs()).unwrap();
+    let before = (env.state(0), env.state(1), buf.obs.clone());
+    for bad in [
+        vec![0.0, f64::NAN, 0.0, 0.0],
+        vec![0.0, 0.0, f64::INFINITY, 0.0],
+        vec![0.0; 3],
+    ] {
+        let err = env.step(&bad, buf.outputs()).unwrap_err().to_string();
+        assert!(err.contains("action"), "{err}");
+        assert_eq!((env.state(0), env.state(1), buf.obs.clone()), before);
+    }
+    // Out of range is clipped, not rejected.
+    let mut clipped = VecEnv::new(short(Control::Direct), 2).unwrap();
+    let mut cbuf = Buffers::for_env(&clipped);
+    clipped.reset(Some(0), None, None, cbuf.outputs()).unwrap();
+    env.step(&[5.0, -7.0, 1.0, 0.2], buf.outputs()).unwrap();
+    clipped
+        .step(&[1.0, -1.0, 1.0, 0.2], cbuf.outputs())
+        .unwrap();
+    assert_eq!(buf.obs, cbuf.obs);
+}
+
+#[test]
+fn huge_disturbance_terminates_with_a_flag_and_finite_observations() {
+    let config = EnvConfig {
+        control: Control::Direct,
+        disturbance: DisturbanceConfig::Sines(hydroarm_scenario::SinesConfig {
+            count: 1,
+            amplitude: hydroarm_scenario::UniformRange { lo: 1e7, hi: 1e7 },
+            ..Default::default()
+        }),
+        ..short(Control::Direct)
+    };
+    let mut env = VecEnv::new(config, 2).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(0), None, None, buf.outputs()).unwrap();
+    let mut ended = false;
+    for _ in 0..10 {
+        env.step(&[0.0; 4], buf.outputs()).unwrap();
+        assert!(buf.obs.iter().all(|v| v.is_finite()));
+        if buf.terminated[0] {
+            ended = true;
+            assert_ne!(buf.diverged[0], Divergence::None as u8);
+            break;
+        }
+    }
+    assert!(ended, "the episode should have terminated");
+}
+
+#[test]
+fn same_step_autoreset_keeps_the_final_observation() {
+    let config = EnvConfig {
+        autoreset: Autoreset::SameStep,
+        duration: 0.04,
+        frame_skip: 200,
+        ..EnvConfig::default()
+    };
+    let mut env = VecEnv::new(config, 1).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(5), None, None, buf.outputs()).unwrap();
+    env.step(&[0.1, 0.1], buf.outputs()).unwrap();
+    assert!(!buf.truncated[0] && !buf.has_final[0]);
+    env.step(&[0.1, 0.1], buf.outputs()).unwrap();
+    assert!(buf.truncated[0] && buf.has_final[0]);
+    assert_ne!(buf.final_obs, buf.obs);
+    // The observation is the next episode's first: its clock is back at zero.
+    assert_eq!(buf.render[8], 0.0);
+    assert_eq!(env.episode_metrics(0).samples, 400);
+}
+
+#[test]
+fn next_step_autoreset_and_disabled() {
+    let base = EnvConfig {
+        duration: 0.02,
+        frame_skip: 200,
+        ..EnvConfig::default()
+    };
+    let mut env = VecEnv::new(
+        EnvConfig {
+            autoreset: Autoreset::NextStep,
+            ..base.clone()
+        },
+        1,
+    )
+    .unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(1), None, None, buf.outputs()).unwrap();
+    env.step(&[0.0, 0.0], buf.outputs()).unwrap();
+    assert!(buf.truncated[0]);
+    env.step(&[0.0, 0.0], buf.outputs()).unwrap();
+    assert!(
+        !buf.truncated[0] && buf.rewards[0] == 0.0,
+        "the step after the end only resets"
+    );
+    assert_eq!(buf.render[8], 0.0);
+
+    let mut env = VecEnv::new(
+        EnvConfig {
+            autoreset: Autoreset::Disabled,
+            ..base
+        },
+        1,
+    )
+    .unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(1), None, None, buf.outputs()).unwrap();
+    env.step(&[0.0, 0.0], buf.outputs()).unwrap();
+    assert!(env
+        .step(&[0.0, 0.0], buf.outputs())
+        .unwrap_err()
+        .to_string()
+        .contains("reset"));
+    env.reset(None, None, Some(&[true]), buf.outputs()).unwrap();
+    env.step(&[0.0, 0.0], buf.outputs()).unwrap();
+}
+
+#[test]
+fn invalid_config_names_the_field() {
+    let cases = [
+        (
+            EnvConfig {
+                frame_skip: 0,
+                ..EnvConfig::default()
+            },
+            "frame_skip",
+        ),
+        (
+            EnvConfig {
+                dt_ctrl: -1.0,
+                ..EnvConfig::default()
+            },
+            "dt_ctrl",
+        ),
+        (
+            EnvConfig {
+                baseline: "pid".into(),
+                ..EnvConfig::default()
+            },
+            "pid",
+        ),
+        (
+            EnvConfig {
+                randomize: hydroarm_env::Randomization {
+                    cd: Some([1.0, 0.5]),
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "randomize.cd",
+        ),
+        (
+            EnvConfig {
+                randomize: hydroarm_env::Randomization {
+                    m1: Some([-1.0, 1.0]),
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "plant.m1",
+        ),
+    ];
+    for (config, field) in cases {
+        let msg = VecEnv::new(config, 1).unwrap_err().to_string();
+        assert!(msg.contains(field), "{msg}");
+    }
+}
