@@ -208,7 +208,7 @@ pub struct Fteso {
     k: [f64; 3],
     alpha: [f64; 3],
     eta: [f64; 3],
-    multiples: Option<(i32, i32)>,
+    multiples: Option<(u32, u32)>,
 }
 
 impl Fteso {
@@ -219,7 +219,7 @@ impl Fteso {
         let multiple = |a: f64| {
             let r = a / alpha[2];
             let n = r.round();
-            ((r - n).abs() < 1e-9 && n >= 1.0).then_some(n as i32)
+            ((r - n).abs() < 1e-9 && (1.0..=64.0).contains(&n)).then_some(n as u32)
         };
         let multiples = multiple(alpha[0]).zip(multiple(alpha[1]));
         Ok(Self {
@@ -236,7 +236,7 @@ impl Fteso {
         match self.multiples {
             Some((n1, n2)) => {
                 let p3 = x.powf(self.alpha[2]);
-                (p3.powi(n1), p3.powi(n2), p3)
+                (int_pow(p3, n1), int_pow(p3, n2), p3)
             }
             None => (
                 x.powf(self.alpha[0]),
@@ -261,6 +261,21 @@ impl Observer for Fteso {
         }
         out
     }
+}
+
+/// `x^n` for a small positive `n` by repeated squaring, inlined (`powi`
+/// becomes a library call).
+#[inline]
+fn int_pow(x: f64, n: u32) -> f64 {
+    let (mut result, mut base, mut n) = (1.0, x, n);
+    while n > 0 {
+        if n & 1 == 1 {
+            result *= base;
+        }
+        base *= base;
+        n >>= 1;
+    }
+    result
 }
 
 /// Which observer a baseline uses.

@@ -28,11 +28,19 @@ pub struct Trig {
 /// is below 1e-17 relative.
 const SMALL_ANGLE: f64 = 0.125;
 
+/// Below this, the short polynomials suffice (truncation error below 1e-20 relative).
+const TINY_ANGLE: f64 = 2e-3;
+
 /// `(cos δ, sin δ)`, by a Taylor polynomial for small `|δ|`, by libm otherwise.
+/// A control tick's stage increments `dt θ̇` are mostly below [`TINY_ANGLE`].
 #[inline]
 fn cos_sin_increment(delta: f64) -> (f64, f64) {
-    if delta.abs() <= SMALL_ANGLE {
-        let x2 = delta * delta;
+    let x2 = delta * delta;
+    if delta.abs() <= TINY_ANGLE {
+        let sin = delta * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0));
+        let cos = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0));
+        (cos, sin)
+    } else if delta.abs() <= SMALL_ANGLE {
         let sin = delta
             * (1.0
                 - x2 / 6.0
