@@ -1,0 +1,84 @@
+# Front door for people and CI: `make run` (the main job) and `make test`.
+# Needs only rust (cargo), python3 and pip; everything else goes into .venv.
+
+SHELL := bash
+.SHELLFLAGS := -euo pipefail -c
+MAKEFLAGS += --no-builtin-rules
+.DEFAULT_GOAL := help
+
+VENV := .venv
+PY := $(VENV)/bin/python
+# Build and test against the venv's interpreter, so that cargo and maturin
+# agree on the Python and do not rebuild pyo3 for each other.
+export PYO3_PYTHON := $(abspath $(PY))
+
+# The installed dependencies: build-system requires, dependencies and the
+# dev, sb3 and plots extras of pyproject.toml (the one list of them).
+VENV_STAMP := $(VENV)/.deps.stamp
+# The extension module maturin builds into python/hydroarm/.
+EXT_SUFFIX := $(shell python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
+NATIVE := python/hydroarm/_native$(EXT_SUFFIX)
+RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml Cargo.lock
+PY_DIRS := $(wildcard python tests agents)
+# agents/ is type-checked once it holds Python files.
+AGENTS := $(if $(shell find agents -name '*.py' 2>/dev/null),agents)
+
+.PHONY: help venv develop run test fmt lint typecheck bench clean
+
+help:
+	@echo "make run        the main job: hydroarm simulate (builds first)"
+	@echo "make test       build, then every check: rustfmt, clippy, cargo test, ruff, mypy, pytest"
+	@echo "make venv       create .venv and install the dependencies (once per pyproject.toml change)"
+	@echo "make develop    build the extension (release) into .venv when sources changed"
+	@echo "make fmt        format Rust and Python sources"
+	@echo "make lint       rustfmt --check, clippy, ruff, mypy --strict, stubtest"
+	@echo "make bench      cargo bench"
+
+venv: $(VENV_STAMP)
+
+$(VENV_STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -c 'import tomllib; p = tomllib.load(open("pyproject.toml", "rb")); \
+		x = p["project"]["optional-dependencies"]; \
+		print("\n".join(p["build-system"]["requires"] + p["project"]["dependencies"] \
+		+ x["dev"] + x["sb3"] + x["plots"]))' > $(VENV)/requirements.txt
+	$(PY) -m pip install --disable-pip-version-check -r $(VENV)/requirements.txt
+	touch $@
+
+develop: $(NATIVE)
+
+# maturin develop installs the package in editable form (python/ on sys.path)
+# and copies the freshly built module here, so the module's mtime is the stamp.
+$(NATIVE): $(VENV_STAMP) $(RUST_SOURCES) pyproject.toml
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release
+	touch $@
+
+run: develop
+	$(VENV)/bin/hydroarm simulate
+
+test: lint
+	cargo test --workspace
+	$(VENV)/bin/pytest
+
+lint: develop
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	$(VENV)/bin/ruff check $(PY_DIRS)
+	$(VENV)/bin/ruff format --check $(PY_DIRS)
+	$(MAKE) --no-print-directory typecheck
+
+# mypy --strict on the package (and agents/), stubtest keeps _native.pyi honest.
+typecheck: develop
+	$(VENV)/bin/mypy --strict python/hydroarm $(AGENTS)
+	$(PY) -m mypy.stubtest hydroarm._native
+
+fmt: $(VENV_STAMP)
+	cargo fmt --all
+	$(VENV)/bin/ruff check --fix $(PY_DIRS)
+	$(VENV)/bin/ruff format $(PY_DIRS)
+
+bench:
+	cargo bench --workspace
+
+clean:
+	rm -f $(NATIVE) $(VENV_STAMP)

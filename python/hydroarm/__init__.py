@@ -1,0 +1,39 @@
+"""hydroarm: a two-link underwater manipulator as a Gymnasium environment.
+
+The arm's dynamics (rigid body, Morison drag and added mass, buoyancy) are
+computed in Rust; this package re-exports the native module ``hydroarm._native``.
+
+>>> import hydroarm
+>>> plant = hydroarm.Plant(hydroarm.PlantParams(payload_mass=0.5))
+>>> plant.rk4_step([0.0, 0.0, 0.0, 0.0], tau=[0.0, 0.0], d=[0.0, 0.0], dt=1e-3).shape
+(4,)
+"""
+
+from hydroarm._native import (
+    ConfigError,
+    HydroarmError,
+    Plant,
+    PlantParams,
+    __version__,
+)
+from hydroarm.evaluate import (
+    PAPER_BASELINES,
+    EvaluationResult,
+    evaluate,
+    list_baselines,
+)
+
+# Importing the package registers the Gymnasium environments:
+# from hydroarm import envs  # noqa: F401
+
+__all__ = [
+    "PAPER_BASELINES",
+    "ConfigError",
+    "EvaluationResult",
+    "HydroarmError",
+    "Plant",
+    "PlantParams",
+    "__version__",
+    "evaluate",
+    "list_baselines",
+]

@@ -1,0 +1,186 @@
+"""Closed-loop evaluation of the paper's controllers: :func:`evaluate`.
+
+The simulation runs in native code (the same control tick every environment
+runs); this module only assembles the configuration and wraps the result.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hydroarm import _native
+from hydroarm._native import PlantParams
+
+__all__ = ["PAPER_BASELINES", "EvaluationResult", "evaluate", "list_baselines", "scenario_config"]
+
+PAPER_BASELINES: tuple[str, ...] = (
+    "eso-gftsmc",
+    "fteso-smc",
+    "fteso-ftsmc",
+    "fteso-gftsmc-unlimited",
+    "fteso-gftsmc",
+)
+"""The five configurations compared in the paper, in its order."""
+
+METRIC_NAMES: tuple[str, ...] = (
+    "tracking_mean_abs",
+    "tracking_rms",
+    "tracking_max",
+    "observer_angle_mean_abs",
+    "observer_angle_rms",
+    "observer_angle_max",
+    "observer_velocity_mean_abs",
+    "observer_velocity_rms",
+    "observer_velocity_max",
+    "observer_disturbance_mean_abs",
+    "observer_disturbance_rms",
+    "observer_disturbance_max",
+    "peak_torque",
+    "rms_torque",
+    "energy",
+    "chattering",
+)
+"""Every per-joint metric of :meth:`EvaluationResult.metrics`."""
+
+# The keyword options that configure the baseline itself.
+_BASELINE_OPTIONS = ("observer_params", "law_params", "limiter", "velocity")
+
+
+def list_baselines() -> list[str]:
+    """Every baseline name: the paper's five, then every other
+    ``<observer>-<law>[-unlimited]`` combination."""
+    return _native.list_baselines()
+
+
+def scenario_config(scenario: str | Mapping[str, Any]) -> dict[str, Any]:
+    """The scenario (reference + disturbance) as the scenario crate serialises it.
+
+    ``"paper"`` is ``θd = sin t`` with the paper's disturbance; a mapping is
+    taken as it is (``{"reference": {"kind": ...}, "disturbance": {...}}``).
+    """
+    if isinstance(scenario, str):
+        if scenario != "paper":
+            raise _native.ConfigError(
+                f"invalid config `scenario` = {scenario!r}: must be 'paper' or a mapping"
+            )
+        return {"reference": {"kind": "paper"}, "disturbance": {"kind": "paper"}}
+    return dict(scenario)
+
+
+def _params_dict(params: PlantParams | Mapping[str, Any] | None) -> dict[str, Any] | None:
+    if params is None:
+        return None
+    if isinstance(params, PlantParams):
+        return params.to_dict()
+    # Validate a mapping by building PlantParams from it (names the bad field).
+    return PlantParams(**params).to_dict()
+
+
+class EvaluationResult:
+    """The traces and metrics of one closed-loop run.
+
+    ``traces`` maps ``t`` (shape ``(n,)``) and ``theta, theta_dot, theta_d,
+    theta_d_dot, theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau`` (shape
+    ``(n, 2)``) to float64 arrays, one row per control tick, ``t = T`` included.
+    """
+
+    def __init__(self, baseline: str, native: _native.Evaluation) -> None:
+        self.baseline = baseline
+        self._native = native
+        self.traces: dict[str, NDArray[np.float64]] = native.traces()
+
+    def metrics(self, t0: float = 0.0) -> dict[str, list[float]]:
+        """The metrics over ``t >= t0``: each value a list ``[joint 1, joint 2]``."""
+        out: dict[str, Any] = self._native.metrics(t0)
+        out.pop("samples")
+        return out
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the run stopped early because its state stopped being finite."""
+        return self._native.diverged
+
+    @property
+    def elapsed(self) -> float:
+        """Wall time of the native simulation (s)."""
+        return self._native.elapsed
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration of the run."""
+        out: dict[str, Any] = json.loads(self._native.config)
+        return out
+
+    def __repr__(self) -> str:
+        n = len(self.traces["t"])
+        return f"EvaluationResult({self.baseline!r}, {n} samples, diverged={self.diverged})"
+
+
+def evaluate(
+    config: str = "fteso-gftsmc",
+    scenario: str | Mapping[str, Any] = "paper",
+    dt_ctrl: float = 1e-4,
+    duration: float = 20.0,
+    seed: int = 0,
+    plant: PlantParams | Mapping[str, Any] | None = None,
+    nominal: PlantParams | Mapping[str, Any] | None = None,
+    *,
+    sensor_noise: float = 0.0,
+    n_sub: int = 1,
+    initial_state: Sequence[float] | None = None,
+    **options: Any,
+) -> EvaluationResult:
+    """Runs the baseline ``config`` closed loop and records every control tick.
+
+    Args:
+        config: a name from :func:`list_baselines`, e.g. ``"fteso-gftsmc"``.
+        scenario: ``"paper"`` or a scenario mapping (see :func:`scenario_config`).
+        dt_ctrl: control period (s); the paper's rate is 1e-4.
+        duration: length of the run (s).
+        seed: seed of the scenario's random draws and of the sensor noise.
+        plant: the true plant (default: the paper's).
+        nominal: the controller's model (default: the paper's plant); a
+            different one is model mismatch.
+        sensor_noise: standard deviation of the noise on the measured angles (rad).
+        n_sub: RK4 steps of the plant per control period.
+        initial_state: ``[θ1, θ2, θ̇1, θ̇2]`` at ``t = 0`` (default zeros).
+        **options: baseline options: ``velocity`` (``"xhat1_dot"`` or
+            ``"xhat2"``), ``observer_params``, ``law_params``, ``limiter``
+            (mappings of their fields).
+
+    Raises:
+        ConfigError: an unknown name or option, or an invalid value; the
+            message names it.
+    """
+    unknown = sorted(set(options) - set(_BASELINE_OPTIONS))
+    if unknown:
+        raise _native.ConfigError(
+            f"unknown option {unknown[0]!r}; expected one of {', '.join(_BASELINE_OPTIONS)}"
+        )
+    patch: dict[str, Any] = {
+        "scenario": scenario_config(scenario),
+        "dt_ctrl": dt_ctrl,
+        "duration": duration,
+        "seed": seed,
+        "sensor_noise": sensor_noise,
+        "n_sub": n_sub,
+    }
+    if initial_state is not None:
+        patch["initial_state"] = [float(v) for v in initial_state]
+    baseline: dict[str, Any] = dict(options)
+    if (p := _params_dict(plant)) is not None:
+        patch["plant"] = p
+    if (n := _params_dict(nominal)) is not None:
+        baseline["nominal"] = n
+    if baseline:
+        patch["baseline"] = baseline
+    try:
+        text = json.dumps(patch, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise _native.ConfigError(f"invalid evaluation config: {exc}") from exc
+    return EvaluationResult(config, _native.evaluate(config, text))
