@@ -127,15 +127,24 @@ pub const TRACE_NAMES: [&str; 12] = [
 ];
 
 impl Traces {
-    fn with_capacity(n: usize, dt_ctrl: f64) -> Self {
+    /// Room for `n` samples; [`Traces::finish`] trims the columns to the samples pushed.
+    fn with_len(n: usize, dt_ctrl: f64) -> Self {
         Self {
             dt_ctrl,
             t: Vec::with_capacity(n),
             columns: TRACE_NAMES
                 .iter()
-                .map(|&name| (name, Vec::with_capacity(2 * n)))
+                .map(|&name| (name, vec![0.0; 2 * n]))
                 .collect(),
         }
+    }
+
+    fn finish(mut self) -> Self {
+        let n = self.t.len();
+        for (_, column) in &mut self.columns {
+            column.truncate(2 * n);
+        }
+        self
     }
 
     fn push(&mut self, r: &TickRecord) {
@@ -154,8 +163,11 @@ impl Traces {
             r.tau_w,
             r.tau,
         ];
+        let k = 2 * (self.t.len() - 1);
         for ((_, column), v) in self.columns.iter_mut().zip(values) {
-            column.extend_from_slice(v.as_slice());
+            // The columns are sized once (`with_len`); this writes in place.
+            column[k] = v[0];
+            column[k + 1] = v[1];
         }
     }
 
@@ -231,7 +243,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         sensor_noise: config.sensor_noise,
     };
     let ticks = config.ticks();
-    let mut traces = Traces::with_capacity(ticks as usize + 1, config.dt_ctrl);
+    let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl);
     let mut lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);
     let drive = Drive::Baseline;
     for _ in 0..ticks {
