@@ -259,7 +259,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         traces.push(&record);
         if outcome == TickOutcome::NonFinite {
             return Ok(Evaluation {
-                traces,
+                traces: traces.finish(),
                 diverged: true,
             });
         }
@@ -273,7 +273,39 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         &lane,
     ));
     Ok(Evaluation {
-        traces,
+        traces: traces.finish(),
         diverged: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hydroarm_scenario::{DisturbanceConfig, SinesConfig, UniformRange};
+
+    #[test]
+    fn a_diverging_run_stops_with_a_flag_and_trimmed_finite_traces() {
+        let huge = DisturbanceConfig::Sines(SinesConfig {
+            count: 1,
+            amplitude: UniformRange::new(1e12, 1e12),
+            ..Default::default()
+        });
+        let config = EvaluateConfig {
+            scenario: ScenarioConfig {
+                disturbance: huge,
+                ..ScenarioConfig::paper()
+            },
+            duration: 5.0,
+            ..Default::default()
+        };
+        let out = evaluate(&config).unwrap();
+        assert!(out.diverged);
+        let n = out.traces.len();
+        assert!(n < 50_001, "stopped early: {n} samples");
+        for (name, column) in &out.traces.columns {
+            assert_eq!(column.len(), 2 * n, "{name}");
+        }
+        let theta = out.traces.get("theta").unwrap();
+        assert!(theta.iter().all(|v| v.is_finite()));
+    }
 }
