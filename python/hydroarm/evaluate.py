@@ -7,6 +7,7 @@ runs); this module only assembles the configuration and wraps the result.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -16,7 +17,15 @@ from numpy.typing import NDArray
 from hydroarm import _native
 from hydroarm._native import PlantParams
 
-__all__ = ["PAPER_BASELINES", "EvaluationResult", "evaluate", "list_baselines", "scenario_config"]
+__all__ = [
+    "METRIC_NAMES",
+    "PAPER_BASELINES",
+    "EvaluationResult",
+    "evaluate",
+    "list_baselines",
+    "scenario_config",
+    "to_json",
+]
 
 PAPER_BASELINES: tuple[str, ...] = (
     "eso-gftsmc",
@@ -179,8 +188,31 @@ def evaluate(
         baseline["nominal"] = n
     if baseline:
         patch["baseline"] = baseline
+    return EvaluationResult(config, _native.evaluate(config, to_json(patch)))
+
+
+def _non_finite(value: Any, path: str) -> tuple[str, float] | None:
+    """The dotted path and value of the first non-finite float in ``value``."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return path, value
+    if isinstance(value, Mapping):
+        items: Any = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items())
+    elif isinstance(value, (list, tuple)):
+        items = ((f"{path}[{i}]", v) for i, v in enumerate(value))
+    else:
+        return None
+    for sub_path, sub in items:
+        if (found := _non_finite(sub, sub_path)) is not None:
+            return found
+    return None
+
+
+def to_json(config: Mapping[str, Any]) -> str:
+    """``config`` as JSON for the native layer; a non-finite number or a value
+    JSON cannot hold raises :class:`ConfigError` naming the field."""
+    if (found := _non_finite(config, "")) is not None:
+        raise _native.ConfigError(f"invalid config `{found[0]}` = {found[1]}: must be finite")
     try:
-        text = json.dumps(patch, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise _native.ConfigError(f"invalid evaluation config: {exc}") from exc
-    return EvaluationResult(config, _native.evaluate(config, text))
+        return json.dumps(config)
+    except TypeError as exc:
+        raise _native.ConfigError(f"invalid config: {exc}") from exc
