@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
 import math
 import subprocess
 import sys
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from hydroarm import Plant, PlantParams, __version__
+import hydroarm
+from hydroarm import PAPER_BASELINES, Plant, PlantParams, __version__
+from hydroarm.bench import TARGETS, grid
 from hydroarm.cli import main, paper_disturbance, simulate_open_loop
+from hydroarm.plots import FIGURE_FILES
+from hydroarm.report import PAPER_TABLE4
 
 
 def test_simulate_prints_final_state_peak_rates_and_time(
@@ -63,3 +72,145 @@ def test_python_dash_m_runs_the_cli() -> None:
         check=True,
     )
     assert "(10 RK4 steps)" in result.stdout
+
+
+# ------------------------------------------------------------------ evaluate
+
+
+@pytest.fixture(scope="module")
+def evaluate_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, dict[str, Any]]:
+    """``hydroarm evaluate --json FILE`` with the defaults (5 x 20 s), once for the module."""
+    path = tmp_path_factory.mktemp("evaluate") / "metrics.json"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["evaluate", "--json", str(path)]) == 0
+    data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    return out.getvalue(), data
+
+
+def test_evaluate_prints_the_five_rows_with_the_papers_values(
+    evaluate_run: tuple[str, dict[str, Any]],
+) -> None:
+    text, _ = evaluate_run
+    lines = text.splitlines()
+    for name in PAPER_BASELINES:
+        rows = [line for line in lines if line.startswith(name + " ")]
+        # Table 4, steady state and torque; the improvement table lists the other three.
+        in_improvements = name not in ("fteso-gftsmc", "fteso-gftsmc-unlimited")
+        assert len(rows) == 3 + in_improvements, name
+    for paper in ("7.98e-04", "2.70e-03*", "2.18e-04", "1.74e-04", "1.87e-04", "2.31e-04"):
+        assert paper in text
+    assert "misprinted by a factor of 10" in " ".join(text.split())
+    assert "98.4581" in text
+    assert "20 s at dt_ctrl = 1e-4 s" in text
+
+
+def test_evaluate_json_holds_the_metrics_of_evaluate(
+    evaluate_run: tuple[str, dict[str, Any]],
+) -> None:
+    _, data = evaluate_run
+    assert list(data["configs"]) == list(PAPER_BASELINES)
+    assert (data["duration"], data["dt_ctrl"], data["t0_steady"]) == (20.0, 1e-4, 2.0)
+    for name in PAPER_BASELINES:
+        result = hydroarm.evaluate(name)
+        entry = data["configs"][name]
+        assert entry["metrics"]["t0=0"] == result.metrics()
+        assert entry["metrics"]["t0=2"] == result.metrics(2.0)
+        assert entry["elapsed"] > 0.0
+        assert entry["paper_table4"] == list(PAPER_TABLE4[name])
+    assert data["paper"]["improvement_percent"] == {
+        "eso-gftsmc": 76.57,
+        "fteso-smc": 30.74,
+        "fteso-ftsmc": 14.22,
+    }
+
+
+def test_evaluate_traces_equal_evaluates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    configs = ["fteso-gftsmc", "eso-gftsmc"]
+    argv = ["evaluate", "--duration", "0.3", "--configs", *configs, "--traces", str(tmp_path)]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["eso-gftsmc.npz", "fteso-gftsmc.npz"]
+    for name in configs:
+        assert f"wrote {tmp_path / (name + '.npz')}" in out
+        expected = hydroarm.evaluate(name, duration=0.3).traces
+        with np.load(tmp_path / f"{name}.npz") as saved:
+            assert sorted(saved.files) == sorted(expected)
+            for key, value in expected.items():
+                np.testing.assert_array_equal(saved[key], value, err_msg=f"{name} {key}")
+
+
+def test_evaluate_plots_writes_the_figures(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["evaluate", "--duration", "2", "--plots", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(FIGURE_FILES)
+    for name in FIGURE_FILES:
+        data = (tmp_path / name).read_bytes()
+        assert data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 10_000, name
+        assert f"wrote {tmp_path / name}" in out
+    # fteso-ref29-gftsmc is run for Figs 5 and 6 only, not listed in the table.
+    assert "fteso-ref29-gftsmc" not in out
+
+
+def test_evaluate_options_reach_the_run(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["evaluate", "--duration", "1.5", "--dt-ctrl", "2e-4", "--t0-steady", "1"]
+    assert main([*argv, "--configs", "fteso-smc"]) == 0
+    out = capsys.readouterr().out
+    assert "1.5 s at dt_ctrl = 2e-4 s" in out
+    assert "t ≥ 1 s" in out
+    result = hydroarm.evaluate("fteso-smc", duration=1.5, dt_ctrl=2e-4)
+    assert f"{result.metrics(1.0)['tracking_rms'][0]:.2e}" in out
+    assert [line.split()[0] for line in out.splitlines() if line.startswith("fteso")] == [
+        "fteso-smc"
+    ] * 3
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "--configs", "no-such-config"],
+        ["evaluate", "--dt-ctrl", "0"],
+        ["evaluate", "--t0-steady", "-1"],
+        ["bench", "--seconds", "0"],
+    ],
+)
+def test_bad_evaluate_and_bench_arguments_exit_with_usage(argv: list[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+
+
+def test_console_script_runs_evaluate() -> None:
+    script = Path(sys.executable).with_name("hydroarm")
+    command = [str(script)] if script.exists() else [sys.executable, "-m", "hydroarm"]
+    result = subprocess.run(
+        [*command, "evaluate", "--duration", "0.2", "--configs", "fteso-gftsmc"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "fteso-gftsmc " in result.stdout
+    assert "0.2 s at dt_ctrl = 1e-4 s" in result.stdout
+
+
+# --------------------------------------------------------------------- bench
+
+
+def test_bench_quick_prints_every_cell(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--seconds", "0.05", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.startswith("hydroarm VecEnv")]
+    assert [(int(r[2]), r[3], int(r[4]), int(r[5])) for r in rows] == grid(quick=True)
+    assert sum(line.startswith("Acrobot-v1 ") for line in out.splitlines()) == 2
+    assert "Ratios (measured in this run):" in out
+    assert "Targets:" in out
+    data = json.loads(path.read_text(encoding="utf-8"))
+    assert len(data["cells"]) == len(grid(quick=True)) + 2
+    for cell in data["cells"]:
+        assert cell["calls"] > 0 and cell["seconds"] > 0.0
+    assert {t["target"] for t in data["targets"]} == set(TARGETS.values())

@@ -9,17 +9,19 @@ new subcommand needs.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hydroarm import HydroarmError, Plant, PlantParams, __version__
+from hydroarm import PAPER_BASELINES, HydroarmError, Plant, PlantParams, __version__, list_baselines
 
 _Subparsers = Any  # argparse's private _SubParsersAction
 
@@ -58,6 +60,13 @@ def _positive_float(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be finite and >= 0, got {text}")
     return value
 
 
@@ -105,7 +114,134 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS: list[Callable[[_Subparsers], None]] = [_add_simulate]
+def _add_evaluate(subparsers: _Subparsers) -> None:
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="reproduce the paper's comparison of its five controllers (Table 4, Figs 5-10)",
+        description=(
+            "Runs the paper scenario (theta_d = sin t, d = [sin(0.2 pi t), sin(0.4 pi t)] N m, "
+            "from rest) closed loop for each configuration and prints our tracking error next "
+            "to the paper's Table 4, the improvements of fteso-gftsmc, the steady-state and "
+            "observer errors, the torque peaks and the run times."
+        ),
+    )
+    parser.add_argument(
+        "--configs",
+        nargs="+",
+        choices=list_baselines(),
+        default=list(PAPER_BASELINES),
+        metavar="NAME",
+        help=(
+            "configurations to run, any name of hydroarm.list_baselines() "
+            f"(default: the paper's five, {' '.join(PAPER_BASELINES)})"
+        ),
+    )
+    parser.add_argument(
+        "--duration", type=_positive_float, default=20.0, help="simulated time in s (20)"
+    )
+    parser.add_argument(
+        "--dt-ctrl", type=_positive_float, default=1e-4, help="control period in s (1e-4)"
+    )
+    parser.add_argument(
+        "--t0-steady",
+        type=_non_negative_float,
+        default=2.0,
+        help="start of the steady-state window in s (2)",
+    )
+    parser.add_argument(
+        "--json", type=Path, metavar="FILE", help="write every metric (t0 = 0 and t0-steady)"
+    )
+    parser.add_argument(
+        "--traces",
+        type=Path,
+        metavar="DIR",
+        help="write each configuration's traces as DIR/NAME.npz",
+    )
+    parser.add_argument(
+        "--plots", type=Path, metavar="DIR", help="write the figures of the paper's Figs 5-10 (PNG)"
+    )
+    parser.set_defaults(run=_run_evaluate)
+
+
+def _run_evaluate(args: argparse.Namespace) -> int:
+    from hydroarm.report import format_reproduction, reproduction_to_json, run_reproduction
+
+    configs = list(dict.fromkeys(args.configs))
+    extra: tuple[str, ...] = ()
+    if args.plots is not None:
+        from hydroarm.plots import OBSERVER_CONFIGS
+
+        extra = OBSERVER_CONFIGS
+    rep, results = run_reproduction(
+        configs,
+        duration=args.duration,
+        dt_ctrl=args.dt_ctrl,
+        t0_steady=args.t0_steady,
+        extra=extra,
+    )
+    print(format_reproduction(rep))
+    written: list[Path] = []
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        with args.json.open("w", encoding="utf-8") as f:
+            json.dump(reproduction_to_json(rep), f, indent=2, allow_nan=False)
+            f.write("\n")
+        written.append(args.json)
+    if args.traces is not None:
+        args.traces.mkdir(parents=True, exist_ok=True)
+        for name in configs:
+            path = args.traces / f"{name}.npz"
+            arrays: dict[str, Any] = dict(results[name].traces)
+            np.savez(path, **arrays)
+            written.append(path)
+    if args.plots is not None:
+        from hydroarm.plots import write_figures
+
+        written += write_figures(results, args.plots)
+    if written:
+        print()
+        for path in written:
+            print(f"wrote {path}")
+    return 0
+
+
+def _add_bench(subparsers: _Subparsers) -> None:
+    parser = subparsers.add_parser(
+        "bench",
+        help="throughput of the native vector env, beside Gymnasium's Acrobot-v1",
+        description=(
+            "Steps hydroarm's native VecEnv (N in 1, 16, 256, 1024; direct and residual "
+            "control; frame_skip 100 and 1; 1 thread, and 2 from N = 256) with zero actions "
+            "for a fixed wall time per cell, and Gymnasium's Acrobot-v1 (single and "
+            "SyncVectorEnv at N = 16, 256) with random actions; prints agent steps/s, inner "
+            "ticks/s, us per step call, the ratios and the targets."
+        ),
+    )
+    parser.add_argument(
+        "--seconds", type=_positive_float, default=0.5, help="wall time per cell in s (0.5)"
+    )
+    parser.add_argument("--json", type=Path, metavar="FILE", help="write every cell as JSON")
+    parser.add_argument(
+        "--quick", action="store_true", help="fewer cells (N = 1, 16; Acrobot N = 16)"
+    )
+    parser.set_defaults(run=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from hydroarm.bench import format_bench, run_bench
+
+    result = run_bench(seconds=args.seconds, quick=args.quick)
+    print(format_bench(result))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        with args.json.open("w", encoding="utf-8") as f:
+            json.dump(result.to_json(), f, indent=2)
+            f.write("\n")
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+_COMMANDS: list[Callable[[_Subparsers], None]] = [_add_simulate, _add_evaluate, _add_bench]
 
 
 def build_parser() -> argparse.ArgumentParser:

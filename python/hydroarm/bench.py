@@ -1,0 +1,382 @@
+"""Throughput of the native vector environment, beside Gymnasium's Acrobot-v1.
+
+:func:`run_bench` measures every cell of the grid (number of environments N,
+control mode, frame skip, threads) by stepping ``hydroarm._native.VecEnv`` with
+a preallocated zero action for a fixed wall-time budget, and Gymnasium's
+pure-Python two-link arm ``Acrobot-v1`` (single env and ``SyncVectorEnv``) with
+pre-sampled random actions; :func:`format_bench` prints the table, the ratios
+and the targets. The numbers depend on the machine; tests never assert them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hydroarm import _native
+from hydroarm.report import format_table
+
+__all__ = [
+    "TARGETS",
+    "BenchCell",
+    "BenchResult",
+    "format_bench",
+    "grid",
+    "measure",
+    "run_bench",
+]
+
+NUM_ENVS: tuple[int, ...] = (1, 16, 256, 1024)
+CONTROLS: tuple[str, ...] = ("direct", "residual")
+FRAME_SKIPS: tuple[int, ...] = (100, 1)
+ACROBOT_NUM_ENVS: tuple[int, ...] = (16, 256)
+MULTI_THREAD_MIN_ENVS = 256
+"""Cells with at least this many environments are also run with 2 threads."""
+
+QUICK_NUM_ENVS: tuple[int, ...] = (1, 16)
+QUICK_ACROBOT_NUM_ENVS: tuple[int, ...] = (16,)
+
+TARGETS: dict[str, str] = {
+    "overhead": "step overhead at N = 1, frame_skip = 1: <= 5 µs per call",
+    "throughput": "N = 1024 at the defaults (frame_skip = 100): >= 80,000 agent steps/s",
+    "vs_acrobot": "N = 256, frame_skip = 1: >= 10x Acrobot SyncVectorEnv(256) steps/s",
+}
+
+
+@dataclass(frozen=True)
+class BenchCell:
+    """One measured configuration."""
+
+    backend: str
+    """``hydroarm`` or ``acrobot`` (Gymnasium's ``Acrobot-v1``)."""
+    num_envs: int
+    control: str
+    """``direct``/``residual`` for hydroarm; ``single``/``sync-vector`` for Acrobot."""
+    frame_skip: int
+    num_threads: int
+    calls: int
+    """Number of ``step`` calls timed."""
+    seconds: float
+    """Wall time of those calls (s)."""
+
+    @property
+    def agent_steps_per_s(self) -> float:
+        """Environment steps per second, summed over the batch."""
+        return self.calls * self.num_envs / self.seconds
+
+    @property
+    def ticks_per_s(self) -> float:
+        """Inner control ticks (plant steps) per second, summed over the batch."""
+        return self.agent_steps_per_s * self.frame_skip
+
+    @property
+    def us_per_call(self) -> float:
+        """Wall time of one ``step`` call (µs)."""
+        return 1e6 * self.seconds / self.calls
+
+
+@dataclass
+class BenchResult:
+    """Every cell of one benchmark run and where it ran."""
+
+    cells: list[BenchCell]
+    seconds_per_cell: float
+    machine: dict[str, Any] = field(default_factory=dict)
+
+    def find(
+        self,
+        backend: str,
+        num_envs: int,
+        control: str,
+        frame_skip: int = 1,
+        num_threads: int = 1,
+    ) -> BenchCell | None:
+        """The cell with these coordinates, if it was measured."""
+        for cell in self.cells:
+            if (cell.backend, cell.num_envs, cell.control, cell.frame_skip, cell.num_threads) == (
+                backend,
+                num_envs,
+                control,
+                frame_skip,
+                num_threads,
+            ):
+                return cell
+        return None
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready data: the machine, every cell with its rates, ratios and targets."""
+        cells = [
+            {
+                **asdict(cell),
+                "agent_steps_per_s": cell.agent_steps_per_s,
+                "ticks_per_s": cell.ticks_per_s,
+                "us_per_call": cell.us_per_call,
+            }
+            for cell in self.cells
+        ]
+        return {
+            "machine": self.machine,
+            "seconds_per_cell": self.seconds_per_cell,
+            "cells": cells,
+            "ratios": [{"label": label, "value": value} for label, value in ratios(self)],
+            "targets": [
+                {"target": text, "measured": measured, "met": met}
+                for text, measured, met in target_checks(self)
+            ],
+        }
+
+
+def measure(step: Callable[[], object], budget: float) -> tuple[int, float]:
+    """Calls ``step`` repeatedly for about ``budget`` seconds of wall time.
+
+    The clock is read once per chunk of calls, the chunk doubling until it
+    takes about a twentieth of the budget, so that reading it costs nothing
+    beside a microsecond step. Returns the calls made and their wall time.
+    """
+    for _ in range(3):  # warm up caches and lazy initialisation
+        step()
+    calls = 0
+    chunk = 1
+    start = time.perf_counter()
+    elapsed = 0.0
+    while elapsed < budget:
+        chunk_start = time.perf_counter()
+        for _ in range(chunk):
+            step()
+        calls += chunk
+        now = time.perf_counter()
+        if now - chunk_start < budget / 20:
+            chunk *= 2
+        elapsed = now - start
+    return calls, elapsed
+
+
+def _bench_hydroarm(
+    num_envs: int, control: str, frame_skip: int, num_threads: int, budget: float
+) -> BenchCell:
+    patch = {"control": control, "frame_skip": frame_skip, "num_threads": num_threads}
+    env = _native.VecEnv(num_envs, json.dumps(patch))
+    env.reset(seed=0)
+    actions = np.zeros((num_envs, 2), dtype=np.float64)
+    calls, seconds = measure(lambda: env.step(actions), budget)
+    return BenchCell("hydroarm", num_envs, control, frame_skip, num_threads, calls, seconds)
+
+
+def _bench_acrobot(num_envs: int | None, budget: float) -> BenchCell:
+    """``Acrobot-v1`` alone (``num_envs = None``) or in a ``SyncVectorEnv``."""
+    import gymnasium
+
+    rng = np.random.default_rng(0)
+    n_actions = 4096
+    if num_envs is None:
+        env = gymnasium.make("Acrobot-v1")
+        env.reset(seed=0)
+        sampled = [int(a) for a in rng.integers(0, 3, size=n_actions)]
+        k = 0
+
+        def step_single() -> None:
+            nonlocal k
+            _, _, terminated, truncated, _ = env.step(sampled[k % n_actions])
+            k += 1
+            if terminated or truncated:
+                env.reset()
+
+        calls, seconds = measure(step_single, budget)
+        env.close()
+        return BenchCell("acrobot", 1, "single", 1, 1, calls, seconds)
+
+    vec = gymnasium.vector.SyncVectorEnv(
+        [lambda: gymnasium.make("Acrobot-v1") for _ in range(num_envs)]
+    )
+    vec.reset(seed=0)
+    batches = rng.integers(0, 3, size=(256, num_envs))
+    j = 0
+
+    def step_vector() -> None:
+        nonlocal j
+        vec.step(batches[j % len(batches)])  # autoreset is the vector env's
+        j += 1
+
+    calls, seconds = measure(step_vector, budget)
+    vec.close()
+    return BenchCell("acrobot", num_envs, "sync-vector", 1, 1, calls, seconds)
+
+
+def grid(quick: bool = False) -> list[tuple[int, str, int, int]]:
+    """The hydroarm cells ``(num_envs, control, frame_skip, num_threads)`` to measure."""
+    cells = []
+    for n in QUICK_NUM_ENVS if quick else NUM_ENVS:
+        threads = [1, 2] if n >= MULTI_THREAD_MIN_ENVS else [1]
+        for control in CONTROLS:
+            for frame_skip in FRAME_SKIPS:
+                for t in threads:
+                    cells.append((n, control, frame_skip, t))
+    return cells
+
+
+def run_bench(
+    seconds: float = 0.5,
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> BenchResult:
+    """Measures every cell of :func:`grid` and the Acrobot comparison,
+    ``seconds`` of wall time each."""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    cells: list[BenchCell] = []
+    for n, control, frame_skip, threads in grid(quick):
+        if progress is not None:
+            progress(f"hydroarm N={n} {control} frame_skip={frame_skip} threads={threads}")
+        cells.append(_bench_hydroarm(n, control, frame_skip, threads, seconds))
+    acrobot: Sequence[int | None] = [
+        None,
+        *(QUICK_ACROBOT_NUM_ENVS if quick else ACROBOT_NUM_ENVS),
+    ]
+    for n_acro in acrobot:
+        if progress is not None:
+            progress(f"Acrobot-v1 {'single' if n_acro is None else f'SyncVectorEnv N={n_acro}'}")
+        cells.append(_bench_acrobot(n_acro, seconds))
+    import gymnasium
+
+    machine = {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "load_average_1min_before": load,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "gymnasium": gymnasium.__version__,
+        "hydroarm": _native.__version__,
+    }
+    return BenchResult(cells=cells, seconds_per_cell=seconds, machine=machine)
+
+
+def ratios(result: BenchResult) -> list[tuple[str, float]]:
+    """The hydroarm / Acrobot ratios that both sides of were measured."""
+    out: list[tuple[str, float]] = []
+    single = result.find("acrobot", 1, "single")
+    ours = result.find("hydroarm", 1, "direct", 1, 1)
+    if single is not None and ours is not None:
+        out.append(
+            (
+                "Acrobot single µs/step / hydroarm N=1 fs=1 µs/step",
+                single.us_per_call / ours.us_per_call,
+            )
+        )
+    for cell in result.cells:
+        if cell.backend != "acrobot" or cell.control != "sync-vector":
+            continue
+        n = cell.num_envs
+        for frame_skip in FRAME_SKIPS:
+            ours = result.find("hydroarm", n, "direct", frame_skip, 1)
+            if ours is not None:
+                out.append(
+                    (
+                        f"hydroarm N={n} fs={frame_skip} steps/s / Acrobot SyncVectorEnv N={n}",
+                        ours.agent_steps_per_s / cell.agent_steps_per_s,
+                    )
+                )
+    return out
+
+
+def target_checks(result: BenchResult) -> list[tuple[str, str, bool | None]]:
+    """Each target's text, the measured figure and whether it is met (``None``:
+    not measured in this run)."""
+    checks: list[tuple[str, str, bool | None]] = []
+    cell = result.find("hydroarm", 1, "direct", 1, 1)
+    if cell is None:
+        checks.append((TARGETS["overhead"], "not measured", None))
+    else:
+        checks.append((TARGETS["overhead"], f"{cell.us_per_call:.2f} µs", cell.us_per_call <= 5.0))
+    best = [
+        c
+        for c in (result.find("hydroarm", 1024, "direct", 100, t) for t in (1, 2))
+        if c is not None
+    ]
+    if not best:
+        checks.append((TARGETS["throughput"], "not measured", None))
+    else:
+        text = ", ".join(
+            f"{c.agent_steps_per_s:,.0f} ({c.num_threads} thread{'s' if c.num_threads > 1 else ''})"
+            for c in best
+        )
+        checks.append(
+            (TARGETS["throughput"], text, max(c.agent_steps_per_s for c in best) >= 80_000)
+        )
+    ours = result.find("hydroarm", 256, "direct", 1, 1)
+    acro = result.find("acrobot", 256, "sync-vector")
+    if ours is None or acro is None:
+        checks.append((TARGETS["vs_acrobot"], "not measured", None))
+    else:
+        ratio = ours.agent_steps_per_s / acro.agent_steps_per_s
+        checks.append((TARGETS["vs_acrobot"], f"{ratio:.1f}x", ratio >= 10.0))
+    return checks
+
+
+def _load(value: object) -> str:
+    return f"{value:.2f}" if isinstance(value, float) else "unknown"
+
+
+def _rate(value: float) -> str:
+    return f"{value:,.0f}"
+
+
+def format_bench(result: BenchResult) -> str:
+    """The benchmark as fixed-width plain text: the cells, the ratios, the targets."""
+    m = result.machine
+    out = [
+        f"{m.get('processor', '?')}, {m.get('cpu_count', '?')} CPUs, Python {m.get('python')}, "
+        f"gymnasium {m.get('gymnasium')}, hydroarm {m.get('hydroarm')}; "
+        f"{result.seconds_per_cell:g} s per cell",
+        f"1-min load average before the run: {_load(m.get('load_average_1min_before'))} "
+        f"on {m.get('cpu_count', '?')} CPUs (other processes' load depresses every rate)",
+        "",
+    ]
+    rows = []
+    for c in result.cells:
+        name = "hydroarm VecEnv" if c.backend == "hydroarm" else "Acrobot-v1"
+        rows.append(
+            [
+                name,
+                str(c.num_envs),
+                c.control,
+                str(c.frame_skip) if c.backend == "hydroarm" else "-",
+                str(c.num_threads) if c.backend == "hydroarm" else "-",
+                _rate(c.agent_steps_per_s),
+                _rate(c.ticks_per_s) if c.backend == "hydroarm" else "-",
+                f"{c.us_per_call:,.2f}",
+            ]
+        )
+    out += format_table(
+        [
+            "env",
+            "N",
+            "control",
+            "frame_skip",
+            "threads",
+            "agent steps/s",
+            "inner ticks/s",
+            "µs/step call",
+        ],
+        rows,
+    )
+    out += [
+        "",
+        "hydroarm: zero actions, reset(seed=0), autoreset inside the native loop; Acrobot:",
+        "pre-sampled random actions, gymnasium.make wrappers, SyncVectorEnv autoreset.",
+        "",
+        "Ratios (measured in this run):",
+    ]
+    for label, value in ratios(result):
+        out.append(f"  {label}: {value:,.1f}x")
+    out += ["", "Targets:"]
+    for text, measured, met in target_checks(result):
+        verdict = "n/a" if met is None else ("met" if met else "NOT met")
+        out.append(f"  {text}: {measured} -> {verdict}")
+    return "\n".join(out)
