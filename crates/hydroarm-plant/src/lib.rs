@@ -16,6 +16,7 @@
 
 mod drag;
 mod error;
+pub mod fast;
 mod model;
 mod params;
 mod trig;
