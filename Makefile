@@ -26,7 +26,7 @@ AGENTS := $(if $(shell find agents -name '*.py' 2>/dev/null),agents)
 .PHONY: help venv develop run test fmt lint typecheck bench clean
 
 help:
-	@echo "make run        the main job: hydroarm simulate (builds first)"
+	@echo "make run        the main job: hydroarm evaluate, the paper reproduction (builds first)"
 	@echo "make test       build, then every check: rustfmt, clippy, cargo test, ruff, mypy, pytest"
 	@echo "make venv       create .venv and install the dependencies (once per pyproject.toml change)"
 	@echo "make develop    build the extension (release) into .venv when sources changed"
@@ -54,7 +54,7 @@ $(NATIVE): $(VENV_STAMP) $(RUST_SOURCES) pyproject.toml
 	touch $@
 
 run: develop
-	$(VENV)/bin/hydroarm simulate
+	$(VENV)/bin/hydroarm evaluate
 
 test: lint
 	cargo test --workspace

@@ -9,6 +9,8 @@ computed in Rust; this package re-exports the native module ``hydroarm._native``
 (4,)
 """
 
+# Importing the package registers the Gymnasium environments:
+from hydroarm import envs  # noqa: F401
 from hydroarm._native import (
     ConfigError,
     HydroarmError,
@@ -16,15 +18,13 @@ from hydroarm._native import (
     PlantParams,
     __version__,
 )
+from hydroarm.envs import TrackingEnv, TrackingVectorEnv
 from hydroarm.evaluate import (
     PAPER_BASELINES,
     EvaluationResult,
     evaluate,
     list_baselines,
 )
-
-# Importing the package registers the Gymnasium environments:
-# from hydroarm import envs  # noqa: F401
 
 __all__ = [
     "PAPER_BASELINES",
@@ -33,6 +33,8 @@ __all__ = [
     "HydroarmError",
     "Plant",
     "PlantParams",
+    "TrackingEnv",
+    "TrackingVectorEnv",
     "__version__",
     "evaluate",
     "list_baselines",

@@ -1,0 +1,59 @@
+"""Gymnasium environments of the underwater arm, registered on ``import hydroarm``.
+
+================================  ========  ========  =================  ===================
+id                                task      control   max_episode_steps  episode
+================================  ========  ========  =================  ===================
+``hydroarm/Tracking-v0``          tracking  direct    1000               10 s, random
+``hydroarm/ResidualTracking-v0``  tracking  residual  1000               10 s, random
+``hydroarm/PaperTracking-v0``     paper     residual  2000               20 s, the paper's
+================================  ========  ========  =================  ===================
+
+``tracking``: random smooth references (quintic splines through random
+way-points) and random disturbances (sines + Ornstein–Uhlenbeck noise +
+impulses), new every episode. ``paper``: ``θd = sin t``, the paper's
+disturbance, the arm at rest at zero. ``residual`` adds the agent's torque to
+the paper's FTESO-GFTSMC controller (``baseline``), so a zero action is that
+controller; ``PaperTracking-v0`` takes ``control="direct"`` too.
+
+``gymnasium.make(id, **kwargs)`` gives a :class:`TrackingEnv`,
+``gymnasium.make_vec(id, num_envs=N, **kwargs)`` one native
+:class:`TrackingVectorEnv` of ``N`` environments; every configuration field is
+a keyword argument (see :class:`TrackingEnv`).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from hydroarm.envs.tracking import (
+    TrackingEnv,
+    TrackingVectorEnv,
+    default_episode_steps,
+)
+
+__all__ = ["ENV_IDS", "TrackingEnv", "TrackingVectorEnv"]
+
+_ENVS: dict[str, dict[str, str]] = {
+    "hydroarm/Tracking-v0": {"task": "tracking", "control": "direct"},
+    "hydroarm/ResidualTracking-v0": {"task": "tracking", "control": "residual"},
+    "hydroarm/PaperTracking-v0": {"task": "paper", "control": "residual"},
+}
+
+ENV_IDS: tuple[str, ...] = tuple(_ENVS)
+"""Every registered id."""
+
+
+def _register() -> None:
+    for env_id, kwargs in _ENVS.items():
+        if env_id in registry:  # a reload must not warn about overriding
+            continue
+        register(
+            id=env_id,
+            entry_point="hydroarm.envs.tracking:TrackingEnv",
+            vector_entry_point="hydroarm.envs.tracking:TrackingVectorEnv",
+            max_episode_steps=default_episode_steps(kwargs["task"]),
+            kwargs=dict(kwargs),
+        )
+
+
+_register()
