@@ -10,7 +10,7 @@
 //!    the applied `τ_k`;
 //! 3. [`Baseline::observe`]: forward-Euler observer step with `τ_k`.
 
-use hydroarm_plant::{fast, solve_symmetric, Plant, PlantParams};
+use hydroarm_plant::{solve_symmetric, Plant, PlantParams};
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -193,7 +193,7 @@ impl Baseline {
         theta_d_ddot: &Vector2<f64>,
     ) -> Command {
         let rates = self.observer.rates(xhat, y);
-        let mass_matrix = self.nominal.mass_matrix_cos(fast::cos(y[1]));
+        let mass_matrix = self.nominal.mass_matrix_cos(y[1].cos());
         let velocity = match self.config.velocity {
             Velocity::Xhat1Dot => rates.xhat1_dot,
             Velocity::Xhat2 => xhat.xhat2,

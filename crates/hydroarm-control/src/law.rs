@@ -11,7 +11,6 @@
 //!         τw = Mw(y) [ θ̈d − x̂3 + r K2 |e|^(r−1) ė + ε tanh(ψ S) + ϖ S ]
 //! ```
 
-use hydroarm_plant::fast;
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -177,11 +176,11 @@ impl SlidingMode {
             }
             if self.terminal {
                 // |e|^(r−1), and sig^r(e) = |e|^(r−1) e.
-                let pow = fast::pow(e.abs(), self.ratio - 1.0);
+                let pow = e.abs().powf(self.ratio - 1.0);
                 s += p.k2[i] * pow * e;
                 b += self.ratio * p.k2[i] * pow * e_dot;
             }
-            bracket[i] = b + p.epsilon * fast::tanh(p.psi * s) + p.varpi * s;
+            bracket[i] = b + p.epsilon * (p.psi * s).tanh() + p.varpi * s;
         }
         input.mass_matrix * bracket
     }

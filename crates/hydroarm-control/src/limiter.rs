@@ -3,7 +3,6 @@
 //! the episode started. The smooth start removes the initial torque spike;
 //! the clamp respects the actuator.
 
-use hydroarm_plant::fast;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -69,7 +68,7 @@ impl Limiter {
         if x > RAMP_DONE {
             1.0
         } else {
-            1.0 - fast::exp(-x)
+            1.0 - (-x).exp()
         }
     }
 

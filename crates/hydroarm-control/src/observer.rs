@@ -19,7 +19,6 @@
 //! gives everything but the input term, and [`ObserverRates::euler_step`]
 //! adds `Mw⁻¹(y) τ` and advances the estimates by forward Euler.
 
-use hydroarm_plant::fast;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -236,13 +235,13 @@ impl Fteso {
     fn powers(&self, x: f64) -> (f64, f64, f64) {
         match self.multiples {
             Some((n1, n2)) => {
-                let p3 = fast::pow(x, self.alpha[2]);
+                let p3 = x.powf(self.alpha[2]);
                 (int_pow(p3, n1), int_pow(p3, n2), p3)
             }
             None => (
-                fast::pow(x, self.alpha[0]),
-                fast::pow(x, self.alpha[1]),
-                fast::pow(x, self.alpha[2]),
+                x.powf(self.alpha[0]),
+                x.powf(self.alpha[1]),
+                x.powf(self.alpha[2]),
             ),
         }
     }
@@ -451,7 +450,7 @@ mod tests {
     }
 
     #[test]
-    fn general_exponents_take_each_power() {
+    fn general_exponents_use_powf() {
         let p = ObserverParams {
             alpha1: 0.8,
             alpha2: 0.6,
@@ -461,13 +460,10 @@ mod tests {
         let obs = Fteso::new(&p).unwrap();
         assert!(obs.multiples.is_none());
         let (a, b, c) = obs.powers(0.5);
-        for (got, want) in [
-            (a, 0.5f64.powf(0.8)),
-            (b, 0.5f64.powf(0.6)),
-            (c, 0.5f64.powf(0.33)),
-        ] {
-            assert!((got - want).abs() < 1e-15, "{got} vs {want}");
-        }
+        assert_eq!(
+            (a, b, c),
+            (0.5f64.powf(0.8), 0.5f64.powf(0.6), 0.5f64.powf(0.33))
+        );
     }
 
     #[test]

@@ -16,7 +16,6 @@
 
 mod drag;
 mod error;
-pub mod fast;
 mod model;
 mod params;
 mod trig;

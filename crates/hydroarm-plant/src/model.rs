@@ -133,7 +133,7 @@ impl Plant {
 
     /// The total inertia matrix `Mw(θ) = M + Mm` (eq. 18).
     pub fn mass_matrix(&self, theta: &Vector2<f64>) -> Matrix2<f64> {
-        self.mass_matrix_cos(crate::fast::cos(theta[1]))
+        self.mass_matrix_cos(theta[1].cos())
     }
 
     /// Rigid-body Coriolis and centripetal torque `C(θ, θ̇) θ̇` (eq. 1).

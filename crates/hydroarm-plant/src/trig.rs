@@ -7,8 +7,6 @@
 //! polynomial of the (small) stage increment, so a step costs two `sin_cos`
 //! calls instead of eight.
 
-use crate::fast;
-
 /// Sines and cosines of one configuration `θ = [θ1, θ2]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Trig {
@@ -39,37 +37,21 @@ const TINY_ANGLE: f64 = 2e-3;
 fn cos_sin_increment(delta: f64) -> (f64, f64) {
     let x2 = delta * delta;
     if delta.abs() <= TINY_ANGLE {
-        let sin = delta * (1.0 + x2 * (fast::SIN_TAYLOR[1] + x2 * fast::SIN_TAYLOR[2]));
-        let cos = 1.0
-            + x2 * (fast::COS_TAYLOR[1] + x2 * (fast::COS_TAYLOR[2] + x2 * fast::COS_TAYLOR[3]));
+        let sin = delta * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0));
+        let cos = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0));
         (cos, sin)
     } else if delta.abs() <= SMALL_ANGLE {
         let sin = delta
-            * fast::horner(
-                x2,
-                &[
-                    1.0,
-                    fast::SIN_TAYLOR[1],
-                    fast::SIN_TAYLOR[2],
-                    fast::SIN_TAYLOR[3],
-                    fast::SIN_TAYLOR[4],
-                    fast::SIN_TAYLOR[5],
-                ],
-            );
-        let cos = fast::horner(
-            x2,
-            &[
-                1.0,
-                fast::COS_TAYLOR[1],
-                fast::COS_TAYLOR[2],
-                fast::COS_TAYLOR[3],
-                fast::COS_TAYLOR[4],
-                fast::COS_TAYLOR[5],
-            ],
-        );
+            * (1.0
+                - x2 / 6.0
+                    * (1.0
+                        - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (1.0 - x2 / 110.0)))));
+        let cos = 1.0
+            - x2 / 2.0
+                * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (1.0 - x2 / 90.0))));
         (cos, sin)
     } else {
-        let (s, c) = fast::sin_cos(delta);
+        let (s, c) = delta.sin_cos();
         (c, s)
     }
 }
@@ -78,8 +60,8 @@ impl Trig {
     /// Trigonometry of `[θ1, θ2]`.
     #[inline]
     pub fn new(theta1: f64, theta2: f64) -> Self {
-        let (s1, c1) = fast::sin_cos(theta1);
-        let (s2, c2) = fast::sin_cos(theta2);
+        let (s1, c1) = theta1.sin_cos();
+        let (s2, c2) = theta2.sin_cos();
         Self::from_parts(c1, s1, c2, s2)
     }
 
