@@ -1,0 +1,24 @@
+//! Steps a batch of the default environment, for profilers.
+//! `cargo run --release -p hydroarm-env --example profile_vec -- [num_envs] [steps] [residual]`
+
+use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let n: usize = args.next().map_or(256, |s| s.parse().expect("num_envs"));
+    let steps: usize = args.next().map_or(100, |s| s.parse().expect("steps"));
+    let control = match args.next().as_deref() {
+        Some("direct") => Control::Direct,
+        _ => Control::Residual,
+    };
+    let mut env = VecEnv::new(EnvConfig { control, ..EnvConfig::default() }, n).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(0), None, None, buf.outputs()).unwrap();
+    let actions = vec![0.0; 2 * n];
+    let start = std::time::Instant::now();
+    for _ in 0..steps {
+        env.step(&actions, buf.outputs()).unwrap();
+    }
+    let ticks = (n * steps) as f64 * env.config().frame_skip as f64;
+    println!("{control:?} n={n}: {:.0} ns/tick", start.elapsed().as_secs_f64() * 1e9 / ticks);
+}
