@@ -26,6 +26,7 @@ from typing_extensions import Unpack
 from hydroarm import _native
 from hydroarm._native import ConfigError, PlantParams
 from hydroarm.envs.render import Geometry, HumanViewer, render_frame, tile
+from hydroarm.evaluate import METRIC_NAMES
 
 __all__ = [
     "DIVERGED",
@@ -48,26 +49,6 @@ REWARD_TERMS: tuple[str, ...] = ("tracking_error", "torque_penalty", "action_rat
 
 DIVERGED: tuple[str, ...] = ("", "max_error", "non_finite")
 """``info["diverged"]`` by native code: none, ``|θd − θ| > max_error``, non-finite state."""
-
-METRIC_NAMES: tuple[str, ...] = (
-    "tracking_mean_abs",
-    "tracking_rms",
-    "tracking_max",
-    "observer_angle_mean_abs",
-    "observer_angle_rms",
-    "observer_angle_max",
-    "observer_velocity_mean_abs",
-    "observer_velocity_rms",
-    "observer_velocity_max",
-    "observer_disturbance_mean_abs",
-    "observer_disturbance_rms",
-    "observer_disturbance_max",
-    "peak_torque",
-    "rms_torque",
-    "energy",
-    "chattering",
-)
-"""The keys of ``info["episode_metrics"]``, as :meth:`hydroarm.EvaluationResult.metrics`."""
 
 _DIVERGED_ARRAY = np.array(DIVERGED)
 _RENDER_MODES = ["human", "rgb_array"]
