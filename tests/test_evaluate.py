@@ -125,3 +125,13 @@ def test_list_baselines_starts_with_the_paper_five() -> None:
     assert tuple(names[:5]) == hydroarm.PAPER_BASELINES
     assert len(names) == len(set(names)) == 18
     assert "fteso-ref29-gftsmc" in names
+
+
+def test_continuous_disturbance_changes_the_run_and_needs_a_smooth_one() -> None:
+    held = hydroarm.evaluate(duration=0.1).traces["theta"]
+    continuous = hydroarm.evaluate(duration=0.1, continuous_disturbance=True).traces["theta"]
+    assert not np.array_equal(held, continuous)
+    np.testing.assert_allclose(held, continuous, atol=1e-5)  # the same run, to within O(dt)
+    noisy = {"reference": {"kind": "paper"}, "disturbance": {"kind": "ornstein_uhlenbeck"}}
+    with pytest.raises(hydroarm.ConfigError, match="continuous_disturbance"):
+        hydroarm.evaluate(duration=0.1, continuous_disturbance=True, scenario=noisy)

@@ -13,7 +13,8 @@ BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), 
 
 def test_readme_has_the_promised_examples() -> None:
     text = "\n".join(BLOCKS)
-    for needle in ("gym.make(", "gym.make_vec(", "hydroarm.sb3.make_vec_env(", "hydroarm.evaluate("):
+    needles = ("gym.make(", "gym.make_vec(", "hydroarm.sb3.make_vec_env(", "hydroarm.evaluate(")
+    for needle in needles:
         assert needle in text, needle
 
 

@@ -142,6 +142,7 @@ def evaluate(
     sensor_noise: float = 0.0,
     n_sub: int = 1,
     initial_state: Sequence[float] | None = None,
+    continuous_disturbance: bool = False,
     **options: Any,
 ) -> EvaluationResult:
     """Runs the baseline ``config`` closed loop and records every control tick.
@@ -158,6 +159,9 @@ def evaluate(
         sensor_noise: standard deviation of the noise on the measured angles (rad).
         n_sub: RK4 steps of the plant per control period.
         initial_state: ``[θ1, θ2, θ̇1, θ̇2]`` at ``t = 0`` (default zeros).
+        continuous_disturbance: evaluate the disturbance at the RK4 stage times
+            instead of holding it over each control period (smooth
+            disturbances only: none, paper, sines, bias).
         **options: baseline options: ``velocity`` (``"xhat1_dot"`` or
             ``"xhat2"``), ``observer_params``, ``law_params``, ``limiter``
             (mappings of their fields).
@@ -178,6 +182,7 @@ def evaluate(
         "seed": seed,
         "sensor_noise": sensor_noise,
         "n_sub": n_sub,
+        "continuous_disturbance": continuous_disturbance,
     }
     if initial_state is not None:
         patch["initial_state"] = [float(v) for v in initial_state]

@@ -11,7 +11,14 @@ fn main() {
         Some("direct") => Control::Direct,
         _ => Control::Residual,
     };
-    let mut env = VecEnv::new(EnvConfig { control, ..EnvConfig::default() }, n).unwrap();
+    let mut env = VecEnv::new(
+        EnvConfig {
+            control,
+            ..EnvConfig::default()
+        },
+        n,
+    )
+    .unwrap();
     let mut buf = Buffers::for_env(&env);
     env.reset(Some(0), None, None, buf.outputs()).unwrap();
     let actions = vec![0.0; 2 * n];
@@ -20,5 +27,8 @@ fn main() {
         env.step(&actions, buf.outputs()).unwrap();
     }
     let ticks = (n * steps) as f64 * env.config().frame_skip as f64;
-    println!("{control:?} n={n}: {:.0} ns/tick", start.elapsed().as_secs_f64() * 1e9 / ticks);
+    println!(
+        "{control:?} n={n}: {:.0} ns/tick",
+        start.elapsed().as_secs_f64() * 1e9 / ticks
+    );
 }

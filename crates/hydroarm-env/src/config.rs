@@ -161,6 +161,9 @@ pub struct EnvConfig {
     pub disturbance: DisturbanceConfig,
     /// Standard deviation of the sensor noise on θ (rad).
     pub sensor_noise: f64,
+    /// Evaluate the disturbance at the RK4 stage times instead of holding it
+    /// over each control period; needs a smooth disturbance.
+    pub continuous_disturbance: bool,
     /// The true plant (before randomisation).
     pub plant: PlantParams,
     /// The baseline's nominal model; stays fixed under randomisation.
@@ -197,6 +200,7 @@ impl Default for EnvConfig {
             reference: scenario.reference,
             disturbance: scenario.disturbance,
             sensor_noise: 0.0,
+            continuous_disturbance: false,
             plant: PlantParams::default(),
             nominal: PlantParams::default(),
             randomize: Randomization::default(),

@@ -36,6 +36,9 @@ pub struct EvaluateConfig {
     pub sensor_noise: f64,
     /// Initial state `[θ1, θ2, θ̇1, θ̇2]`.
     pub initial_state: [f64; 4],
+    /// Evaluate the disturbance at the RK4 stage times (smooth disturbances
+    /// only) instead of holding it over each control period.
+    pub continuous_disturbance: bool,
 }
 
 impl Default for EvaluateConfig {
@@ -50,6 +53,7 @@ impl Default for EvaluateConfig {
             seed: 0,
             sensor_noise: 0.0,
             initial_state: [0.0; 4],
+            continuous_disturbance: false,
         }
     }
 }
@@ -241,7 +245,15 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         dt_ctrl: config.dt_ctrl,
         n_sub: config.n_sub,
         sensor_noise: config.sensor_noise,
+        continuous_disturbance: config.continuous_disturbance,
     };
+    if config.continuous_disturbance && !scenario.disturbance.is_smooth() {
+        return Err(invalid(
+            "continuous_disturbance",
+            true,
+            "needs a smooth disturbance (none, paper, sines, bias or sums of them)",
+        ));
+    }
     let ticks = config.ticks();
     let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl);
     let mut lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);

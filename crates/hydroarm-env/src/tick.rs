@@ -79,6 +79,9 @@ pub struct LoopSettings {
     pub n_sub: u32,
     /// Standard deviation of the sensor noise on θ (rad); 0 for none.
     pub sensor_noise: f64,
+    /// Evaluate the disturbance at the RK4 stage times instead of holding
+    /// `d_w(t_k)` over the control period (smooth disturbances only).
+    pub continuous_disturbance: bool,
 }
 
 /// Everything observed at one tick, before the plant moves.
@@ -184,9 +187,9 @@ pub fn tick(
 ) -> (TickRecord, TickOutcome) {
     let mut record = control(settings, baseline, scenario, drive, lane);
     let h = settings.dt_ctrl / settings.n_sub as f64;
-    let (mut next, x3) = plant.rk4_step_lumped(&lane.state, &record.tau, &record.d, h);
-    for _ in 1..settings.n_sub {
-        next = plant.rk4_step(&next, &record.tau, &record.d, h);
+    let (mut next, x3) = step_plant(settings, plant, scenario, &lane.state, &record, 0, h);
+    for j in 1..settings.n_sub {
+        next = step_plant(settings, plant, scenario, &next, &record, j, h).0;
     }
     record.x3 = x3;
     lane.tick += 1;
@@ -207,6 +210,34 @@ pub fn tick(
     };
     lane.y = measure(&lane.state, settings, rng);
     (record, outcome)
+}
+
+/// RK4 substep `j` of a tick, of length `h`, with `τ_k` held and the
+/// disturbance held at `d_w(t_k)` or, if continuous, sampled at the stage
+/// times; returns the new state and the lumped disturbance at its start.
+#[inline]
+fn step_plant(
+    settings: &LoopSettings,
+    plant: &Plant,
+    scenario: &mut Scenario,
+    state: &State,
+    record: &TickRecord,
+    j: u32,
+    h: f64,
+) -> (State, Vector2<f64>) {
+    if settings.continuous_disturbance {
+        let t0 = record.t + j as f64 * h;
+        let start = if j == 0 {
+            record.d
+        } else {
+            scenario.sample_disturbance(t0)
+        };
+        let mid = scenario.sample_disturbance(t0 + 0.5 * h);
+        let end = scenario.sample_disturbance(t0 + h);
+        plant.rk4_step_continuous(state, &record.tau, &[start, mid, end], h)
+    } else {
+        plant.rk4_step_lumped(state, &record.tau, &record.d, h)
+    }
 }
 
 /// Whether a tick left the loop finite.

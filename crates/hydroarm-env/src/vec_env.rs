@@ -258,6 +258,13 @@ impl VecEnv {
         let plant = Plant::new(config.plant)?;
         let mut rng = stream_rng(0, 0);
         let placeholder = Scenario::new(&scenario, config.duration, &mut rng)?;
+        if config.continuous_disturbance && !placeholder.disturbance.is_smooth() {
+            return Err(crate::error::invalid(
+                "continuous_disturbance",
+                true,
+                "needs a smooth disturbance (none, paper, sines, bias or sums of them)",
+            ));
+        }
         let pool = match config.num_threads {
             0 | 1 => None,
             n => Some(
@@ -274,6 +281,7 @@ impl VecEnv {
                 dt_ctrl: config.dt_ctrl,
                 n_sub: config.n_sub,
                 sensor_noise: config.sensor_noise,
+                continuous_disturbance: config.continuous_disturbance,
             },
             episode_steps: config.episode_steps(),
             phi: config.limiter.phi_max,

@@ -182,3 +182,49 @@ fn metrics_window_excludes_the_transient() {
     assert!(late.tracking_max[0] <= all.tracking_max[0]);
     assert!(late.observer_disturbance_rms[0] < all.observer_disturbance_rms[0]);
 }
+
+#[test]
+fn continuous_disturbance_is_sampled_at_the_stage_times() {
+    let base = EvaluateConfig {
+        duration: 0.05,
+        ..Default::default()
+    };
+    let config = EvaluateConfig {
+        continuous_disturbance: true,
+        ..base.clone()
+    };
+    let out = evaluate(&config).unwrap();
+    let held = evaluate(&base).unwrap();
+    assert_ne!(out.traces.get("theta"), held.traces.get("theta"));
+    let tr = &out.traces;
+    let g = |name| tr.get(name).unwrap();
+    let plant = Plant::new(config.plant).unwrap();
+    let d = |t: f64| {
+        Vector2::new(
+            (0.2 * std::f64::consts::PI * t).sin(),
+            (0.4 * std::f64::consts::PI * t).sin(),
+        )
+    };
+    let h = config.dt_ctrl;
+    for k in 0..tr.len() - 1 {
+        let state = State {
+            theta: pair(g("theta"), k),
+            theta_dot: pair(g("theta_dot"), k),
+        };
+        let t = tr.t[k];
+        let (moved, _) = plant.rk4_step_continuous(
+            &state,
+            &pair(g("tau"), k),
+            &[pair(g("d"), k), d(t + 0.5 * h), d(t + h)],
+            h,
+        );
+        assert_eq!(moved.theta, pair(g("theta"), k + 1), "tick {k}");
+    }
+    // Noise has no stage values: rejected.
+    let noisy = EvaluateConfig {
+        scenario: hydroarm_scenario::ScenarioConfig::random_tracking(),
+        ..config
+    };
+    let msg = evaluate(&noisy).unwrap_err().to_string();
+    assert!(msg.contains("continuous_disturbance"), "{msg}");
+}

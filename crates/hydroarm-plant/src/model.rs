@@ -234,7 +234,8 @@ impl Plant {
     /// One classical RK4 step of length `dt`, torque and disturbance held.
     #[inline]
     pub fn rk4_step(&self, state: &State, tau: &Vector2<f64>, d: &Vector2<f64>, dt: f64) -> State {
-        self.rk4(state, &(tau + d), dt).0
+        let u = tau + d;
+        self.rk4(state, [u; 3], dt).0
     }
 
     /// [`Plant::rk4_step`], also returning the lumped disturbance
@@ -248,31 +249,54 @@ impl Plant {
         d: &Vector2<f64>,
         dt: f64,
     ) -> (State, Vector2<f64>) {
-        let (next, bias, mass_matrix) = self.rk4(state, &(tau + d), dt);
+        let u = tau + d;
+        let (next, bias, mass_matrix) = self.rk4(state, [u; 3], dt);
         (next, solve_symmetric(&mass_matrix, &(d - bias)))
     }
 
-    /// RK4 with `u = τ + d` held; also returns the first stage's bias torque and `Mw`.
+    /// One RK4 step with the torque held and a continuous disturbance
+    /// evaluated at the stage times: `d = [d(t), d(t + dt/2), d(t + dt)]`.
+    /// Also returns the lumped disturbance at the start of the step.
     #[inline]
-    fn rk4(&self, state: &State, u: &Vector2<f64>, dt: f64) -> (State, Vector2<f64>, Matrix2<f64>) {
+    pub fn rk4_step_continuous(
+        &self,
+        state: &State,
+        tau: &Vector2<f64>,
+        d: &[Vector2<f64>; 3],
+        dt: f64,
+    ) -> (State, Vector2<f64>) {
+        let (next, bias, mass_matrix) = self.rk4(state, [tau + d[0], tau + d[1], tau + d[2]], dt);
+        (next, solve_symmetric(&mass_matrix, &(d[0] - bias)))
+    }
+
+    /// RK4 with the input `u = τ + d` at the stage times `t, t + dt/2, t + dt`;
+    /// also returns the first stage's bias torque and `Mw`.
+    #[inline]
+    fn rk4(
+        &self,
+        state: &State,
+        u: [Vector2<f64>; 3],
+        dt: f64,
+    ) -> (State, Vector2<f64>, Matrix2<f64>) {
+        let [u_start, u_mid, u_end] = u;
         let half = 0.5 * dt;
         let v1 = state.theta_dot;
         let t1 = Trig::new(state.theta[0], state.theta[1]);
         let bias1 = self.bias_torque_trig(&t1, &v1);
         let mw1 = self.mass_matrix_cos(t1.c2);
-        let a1 = solve_symmetric(&mw1, &(u - bias1));
+        let a1 = solve_symmetric(&mw1, &(u_start - bias1));
 
         let v2 = v1 + a1 * half;
         let t2 = t1.advanced(half * v1[0], half * v1[1]);
-        let a2 = self.acceleration(&t2, &v2, u);
+        let a2 = self.acceleration(&t2, &v2, &u_mid);
 
         let v3 = v1 + a2 * half;
         let t3 = t1.advanced(half * v2[0], half * v2[1]);
-        let a3 = self.acceleration(&t3, &v3, u);
+        let a3 = self.acceleration(&t3, &v3, &u_mid);
 
         let v4 = v1 + a3 * dt;
         let t4 = t1.advanced(dt * v3[0], dt * v3[1]);
-        let a4 = self.acceleration(&t4, &v4, u);
+        let a4 = self.acceleration(&t4, &v4, &u_end);
 
         let sixth = dt / 6.0;
         let next = State {
@@ -351,6 +375,52 @@ mod tests {
         let (next, x3) = plant.rk4_step_lumped(&s, &tau, &d, 1e-3);
         assert_eq!(next, plant.rk4_step(&s, &tau, &d, 1e-3));
         assert!((x3 - plant.lumped_disturbance(&s, &d)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn continuous_disturbance_is_fourth_order_where_held_is_first() {
+        // Open loop under d(t) = [sin 3t, cos 2t]: RK4 with d at the stage times
+        // converges at fourth order, with d held over each step at first order.
+        let plant = Plant::new(PlantParams {
+            cd: 0.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let d = |t: f64| Vector2::new((3.0 * t).sin(), (2.0 * t).cos());
+        let run = |dt: f64, continuous: bool| {
+            let mut s = State::from_array([0.2, -0.1, 0.0, 0.0]);
+            let steps = (0.2 / dt).round() as usize;
+            for k in 0..steps {
+                let t = k as f64 * dt;
+                s = if continuous {
+                    plant
+                        .rk4_step_continuous(
+                            &s,
+                            &Vector2::zeros(),
+                            &[d(t), d(t + 0.5 * dt), d(t + dt)],
+                            dt,
+                        )
+                        .0
+                } else {
+                    plant.rk4_step(&s, &Vector2::zeros(), &d(t), dt)
+                };
+            }
+            s.theta
+        };
+        let reference = run(1e-5, true);
+        let err = |dt, c| (run(dt, c) - reference).norm();
+        let order = |c| (err(4e-3, c) / err(2e-3, c)).log2();
+        assert!(order(true) > 3.5, "continuous order {}", order(true));
+        assert!(order(false) < 1.5, "held order {}", order(false));
+        let (s, t) = (
+            State::from_array([0.3, -0.2, 1.0, 2.0]),
+            Vector2::new(1.0, -1.0),
+        );
+        let held = Vector2::new(0.4, -0.3);
+        assert_eq!(
+            plant.rk4_step_continuous(&s, &t, &[held; 3], 1e-3).0,
+            plant.rk4_step(&s, &t, &held, 1e-3)
+        );
     }
 
     #[test]

@@ -77,6 +77,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     reference: Mapping[str, Any]
     disturbance: Mapping[str, Any]
     sensor_noise: float
+    continuous_disturbance: bool
     plant: PlantParams | Mapping[str, Any]
     nominal: PlantParams | Mapping[str, Any]
     randomize: Mapping[str, Any]
@@ -355,7 +356,8 @@ class TrackingEnv(gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``residual_scale`` (5 N·m); ``limiter`` (``mu``, ``phi_max``);
       ``velocity`` (``"xhat1_dot"`` or ``"xhat2"``).
     * ``reference``, ``disturbance``: the scenario generators (tagged by
-      ``"kind"``); ``sensor_noise`` (rad).
+      ``"kind"``); ``sensor_noise`` (rad); ``continuous_disturbance``
+      (evaluate a smooth disturbance at the RK4 stage times, default False).
     * ``plant`` (the true plant), ``nominal`` (the controller's model),
       ``randomize`` (per-episode ranges of ``cd, cm, payload_mass, m1, m2, rho``),
       ``initial_state`` (``relative_to_reference``, ``theta``, ``theta_dot``).
