@@ -135,3 +135,9 @@ def test_continuous_disturbance_changes_the_run_and_needs_a_smooth_one() -> None
     noisy = {"reference": {"kind": "paper"}, "disturbance": {"kind": "ornstein_uhlenbeck"}}
     with pytest.raises(hydroarm.ConfigError, match="continuous_disturbance"):
         hydroarm.evaluate(duration=0.1, continuous_disturbance=True, scenario=noisy)
+
+
+def test_floats_cross_the_json_boundary_exactly() -> None:
+    x = [0.1, 0.30000000000000004, 2.0 / 3.0, -1e-300]
+    r = hydroarm.evaluate(duration=0.01, initial_state=x)
+    assert r.traces["theta"][0].tolist() + r.traces["theta_dot"][0].tolist() == x
