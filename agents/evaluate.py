@@ -1,0 +1,659 @@
+"""Evaluates trained runs against the paper's five baselines on named scenario sets.
+
+Scenario sets (``SCENARIO_SETS``):
+
+- ``paper``: the paper's scenario (``hydroarm/PaperTracking-v0``: θd = sin t,
+  the paper's disturbance, zero initial state, 20 s);
+- ``tracking``: random references and disturbances (``hydroarm/Tracking-v0``
+  defaults, 10 s);
+- ``hard``: ``tracking`` with model mismatch (true ``cd`` in 1.2 ± 30 %,
+  ``cm`` in 1.0 ± 30 %, payload 0–0.5 kg, drawn per episode; the baseline's
+  nominal model stays at the defaults) and sensor noise σ = 1e-4 rad.
+
+Every row runs through the same environment, on the same seeds: episode ``k``
+is ``reset(seed=seed + k)``, so the scenario (reference, disturbance, plant
+draw, initial state, noise stream) of an episode is the same for every row.
+A baseline row is the residual environment with ``baseline=<name>`` and a zero
+action, which is ``hydroarm.evaluate`` tick for tick; its metrics are over the
+episode's control ticks ``[0, T)`` (``evaluate`` also records ``t = T``).
+:func:`evaluate_reference` recomputes a baseline episode with
+``hydroarm.evaluate`` (same scenario, plant, initial state and seed) and
+``--verify`` checks every baseline row of ``paper`` and ``tracking`` against
+it (rtol 1e-10: the same ticks, summed in another order; see
+:func:`verify_baselines`); ``hard`` cannot be, since the
+env draws the plant before the first noise sample and ``evaluate`` has no
+randomisation.
+
+Examples::
+
+    python agents/evaluate.py runs/sac_residual --sets paper tracking hard --episodes 20 \\
+        --json results.json --plots plots/
+    python agents/evaluate.py --sets tracking --episodes 10     # baselines only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pickle
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import hydroarm
+from agents.common import (
+    ALGOS,
+    TABLE_METRICS,
+    Episode,
+    deep_merge,
+    load_yaml,
+    native_patch,
+    parse_kwargs,
+    run_episodes,
+    summarize,
+    task_and_control,
+    zero_policy,
+)
+from hydroarm import _native
+
+SCENARIO_SETS: dict[str, tuple[str, dict[str, Any]]] = {
+    "paper": ("hydroarm/PaperTracking-v0", {}),
+    "tracking": ("hydroarm/Tracking-v0", {}),
+    "hard": (
+        "hydroarm/Tracking-v0",
+        {
+            "sensor_noise": 1e-4,
+            "randomize": {"cd": [0.84, 1.56], "cm": [0.7, 1.3], "payload_mass": [0.0, 0.5]},
+        },
+    ),
+}
+"""name → (environment id, keyword arguments) of each scenario set."""
+
+# Environment keywords that define the scenario, not the agent: a trained run's
+# values of these are replaced by the scenario set's.
+SCENARIO_KEYS = frozenset(
+    {
+        "reference",
+        "disturbance",
+        "sensor_noise",
+        "plant",
+        "nominal",
+        "randomize",
+        "initial_state",
+        "duration",
+        "max_error",
+    }
+)
+
+DEFAULT_SEED = 10_000
+"""First evaluation seed; training resets use seeds ``seed + i`` for small ``i``."""
+
+
+def set_kwargs(name: str, overrides: Mapping[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+    """The environment id and keyword arguments of scenario set ``name``."""
+    if name not in SCENARIO_SETS:
+        raise ValueError(
+            f"unknown scenario set {name!r}; expected one of {', '.join(SCENARIO_SETS)}"
+        )
+    env_id, kwargs = SCENARIO_SETS[name]
+    return env_id, deep_merge(kwargs, overrides or {})
+
+
+class SB3Policy:
+    """A trained SB3 model as a batched policy on raw observations."""
+
+    batched = True
+
+    def __init__(self, model: BaseAlgorithm, vecnormalize: VecNormalize | None) -> None:
+        self.model = model
+        self.vecnormalize = vecnormalize
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        x: NDArray[Any] = obs
+        if self.vecnormalize is not None:
+            x = np.asarray(self.vecnormalize.normalize_obs(obs), dtype=np.float32)
+        action, _ = self.model.predict(x, deterministic=True)
+        return np.asarray(action, dtype=np.float64)
+
+
+@dataclass
+class Run:
+    """A trained run folder: its policy, control mode and agent-side env keywords."""
+
+    label: str
+    folder: Path
+    config: dict[str, Any]
+    policy: SB3Policy
+
+    @property
+    def control(self) -> str:
+        return task_and_control(self.config["env_id"], self.config.get("env_kwargs") or {})[1]
+
+    @property
+    def agent_kwargs(self) -> dict[str, Any]:
+        kwargs = self.config.get("env_kwargs") or {}
+        return {k: v for k, v in kwargs.items() if k not in SCENARIO_KEYS}
+
+
+def load_run(folder: str | Path, which: str = "final", label: str | None = None) -> Run:
+    """Loads ``folder/model.zip`` (``which="best"``: ``folder/best/``) and its statistics."""
+    folder = Path(folder)
+    config = load_yaml(folder / "config.yml")
+    base = folder if which == "final" else folder / "best"
+    model = ALGOS[config["algo"]].load(base / "model.zip", device="cpu")
+    vecnormalize: VecNormalize | None = None
+    stats = base / "vecnormalize.pkl"
+    if stats.exists():
+        with open(stats, "rb") as f:
+            vecnormalize = pickle.load(f)
+        assert vecnormalize is not None
+        vecnormalize.training = False
+    return Run(label or folder.name, folder, config, SB3Policy(model, vecnormalize))
+
+
+def run_set(
+    name: str,
+    policy: Callable[[NDArray[np.float32]], Any],
+    episodes: int,
+    seed: int,
+    *,
+    control: str = "direct",
+    agent_kwargs: Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    backend: str = "native",
+) -> list[Episode]:
+    """``episodes`` episodes of scenario set ``name`` on seeds ``seed, seed + 1, …``."""
+    env_id, kwargs = set_kwargs(name, overrides)
+    kwargs = deep_merge(dict(agent_kwargs or {}), kwargs)
+    kwargs["control"] = control
+    seeds = [seed + k for k in range(episodes)]
+    if backend == "native":
+        return run_episodes(env_id, kwargs, policy, seeds, trace_seed=seeds[0])
+    if backend == "gymnasium":
+        return _run_gymnasium(env_id, kwargs, policy, seeds)
+    raise ValueError(f"unknown backend {backend!r}; expected native or gymnasium")
+
+
+def _run_gymnasium(
+    env_id: str,
+    kwargs: Mapping[str, Any],
+    policy: Callable[[NDArray[np.float32]], Any],
+    seeds: Sequence[int],
+) -> list[Episode]:
+    import gymnasium
+
+    env = gymnasium.make(env_id, **kwargs)
+    out = []
+    batched = getattr(policy, "batched", False)
+    for s in seeds:
+        obs, info = env.reset(seed=s)
+        steps, terminated, truncated = 0, False, False
+        while not (terminated or truncated):
+            if batched:
+                action = np.asarray(policy(np.asarray(obs)[None]))[0]
+            else:
+                action = np.asarray(policy(np.asarray(obs)))
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+        metrics = {k: list(v) for k, v in info["episode_metrics"].items() if k != "samples"}
+        samples = int(info["episode_metrics"].get("samples", 0))
+        out.append(
+            Episode(
+                seed=s, metrics=metrics, diverged=bool(terminated), steps=steps, samples=samples
+            )
+        )
+    env.close()
+    return out
+
+
+def evaluate_policy(
+    policy: Callable[[NDArray[np.float32]], Any],
+    scenario_set: str,
+    episodes: int = 10,
+    seed: int = DEFAULT_SEED,
+    *,
+    control: str = "direct",
+    env_kwargs: Mapping[str, Any] | None = None,
+    backend: str = "native",
+) -> dict[str, Any]:
+    """Evaluates any policy (a callable obs → action) on a scenario set.
+
+    Args:
+        policy: maps one observation (float32, shape ``(22,)``) to an action in
+            ``[-1, 1]²``; with an attribute ``batched = True`` it maps a batch
+            ``(n, 22)`` to ``(n, 2)`` instead.
+        scenario_set: ``"paper"``, ``"tracking"`` or ``"hard"``.
+        episodes: number of episodes, on seeds ``seed … seed + episodes − 1``.
+        seed: the first seed.
+        control: ``"direct"`` (the action is the torque / φ) or ``"residual"``
+            (added to FTESO-GFTSMC's torque, times ``residual_scale``).
+        env_kwargs: further environment keywords (observation scaling,
+            ``residual_scale``, ``baseline``, ``duration``, …); they override the set's.
+        backend: ``"native"`` (one native batch) or ``"gymnasium"``
+            (``gymnasium.make`` and one ``reset(seed=s)`` per episode); same numbers.
+
+    Returns:
+        ``{"summary": {metric: [per joint {"mean", "ci95", "values"}], …},
+        "episodes": [{"seed", "metrics", "diverged", "steps"}, …]}``.
+    """
+    eps = run_set(
+        scenario_set,
+        policy,
+        episodes,
+        seed,
+        control=control,
+        overrides=env_kwargs,
+        backend=backend,
+    )
+    return {
+        "summary": summarize(eps),
+        "episodes": [
+            {"seed": e.seed, "metrics": e.metrics, "diverged": e.diverged, "steps": e.steps}
+            for e in eps
+        ],
+    }
+
+
+def evaluate_reference(
+    scenario_set: str,
+    baseline: str,
+    seed: int,
+    overrides: Mapping[str, Any] | None = None,
+    samples: int | None = None,
+) -> dict[str, list[float]]:
+    """``hydroarm.evaluate``'s figures for the episode of ``seed`` of a baseline row.
+
+    The scenario, true plant, initial state, noise and controller settings are
+    the environment's for ``reset(seed=seed)``; the metrics are over ``[0, T)``
+    (``evaluate``'s samples without its last one, ``t = T``), the samples the
+    environment's episode metrics cover, or over the first ``samples`` ticks
+    (an episode that terminated early, ``|e| > max_error``).
+    """
+    env_id, kwargs = set_kwargs(scenario_set, overrides)
+    kwargs = {**kwargs, "control": "residual", "baseline": baseline}
+    task, patch = native_patch(env_id, kwargs)
+    env = _native.VecEnv(1, json.dumps(patch), task)
+    env.reset(seeds=[seed])
+    cfg = json.loads(env.config)
+    result = hydroarm.evaluate(
+        baseline,
+        scenario={"reference": cfg["reference"], "disturbance": cfg["disturbance"]},
+        dt_ctrl=cfg["dt_ctrl"],
+        duration=env.episode_steps * cfg["frame_skip"] * cfg["dt_ctrl"],
+        seed=seed,
+        plant=json.loads(env.plant_params(0)),
+        nominal=cfg["nominal"],
+        sensor_noise=cfg["sensor_noise"],
+        n_sub=cfg["n_sub"],
+        initial_state=list(env.state(0)),
+        limiter=cfg["limiter"],
+        velocity=cfg["velocity"],
+    )
+    n = len(result.traces["t"]) - 1 if samples is None else samples
+    return trace_metrics(result.traces, cfg["dt_ctrl"], n)
+
+
+def trace_metrics(
+    traces: Mapping[str, NDArray[np.float64]], dt: float, n: int
+) -> dict[str, list[float]]:
+    """The table's metrics of ``evaluate``'s first ``n`` samples (MODEL.md §7).
+
+    A test oracle of the native accumulator, bound to it by the baseline
+    parity check; only the table's metrics.
+    """
+    e = np.abs(traces["theta_d"][:n] - traces["theta"][:n])
+    tau = traces["tau"][:n]
+    rate = np.diff(tau, axis=0) / dt
+    return {
+        "tracking_mean_abs": list(e.mean(axis=0)),
+        "tracking_rms": list(np.sqrt((e * e).mean(axis=0))),
+        "peak_torque": list(np.abs(tau).max(axis=0)),
+        "energy": list(np.abs(tau * traces["theta_dot"][:n]).sum(axis=0) * dt),
+        "chattering": list(np.sqrt((rate * rate).mean(axis=0))),
+    }
+
+
+def _fmt(m: float, h: float) -> str:
+    if math.isnan(m):
+        return "nan"
+    return f"{m:.3e}±{h:.1e}"
+
+
+METRIC_LABELS = {
+    "tracking_mean_abs": "mean|e|",
+    "tracking_rms": "RMS e",
+    "peak_torque": "peak τ",
+    "energy": "energy",
+    "chattering": "chattering",
+}
+
+
+def format_table(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: int) -> str:
+    """One scenario set's table: a row per controller, mean ± 95 % CI per metric and joint."""
+    width = max(len(k) for k in rows) + 2
+    cols = [f"{METRIC_LABELS[m]} j{j + 1}" for m in TABLE_METRICS for j in range(2)]
+    lines = [
+        f"== {name}: {episodes} episodes, mean ± 95 % CI (t), rad / N·m / J / N·m/s ==",
+        "controller".ljust(width) + "  ".join(c.ljust(17) for c in cols) + "  diverged",
+    ]
+    for label, s in rows.items():
+        cells = [_fmt(s[m][j]["mean"], s[m][j]["ci95"]) for m in TABLE_METRICS for j in range(2)]
+        lines.append(
+            label.ljust(width)
+            + "  ".join(c.ljust(17) for c in cells)
+            + f"  {s['diverged']}/{s['episodes']}"
+        )
+    return "\n".join(lines)
+
+
+def format_markdown(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: int) -> str:
+    """One scenario set as a Markdown table (joints side by side, mean ± 95 % CI)."""
+
+    def joints(metric: str, scale: float = 1.0, fmt: str = ".3g") -> Callable[[Any], str]:
+        def cell(s: Mapping[str, Any]) -> str:
+            return " / ".join(
+                f"{scale * s[metric][j]['mean']:{fmt}} ± {scale * s[metric][j]['ci95']:.2g}"
+                for j in range(2)
+            )
+
+        return cell
+
+    def energy(s: Mapping[str, Any]) -> str:
+        return f"{s['energy_total']['mean']:.2f} ± {s['energy_total']['ci95']:.2g}"
+
+    columns: list[tuple[str, Callable[[Any], str]]] = [
+        ("mean \\|e\\| j1 / j2 (mrad)", joints("tracking_mean_abs", 1e3, ".3f")),
+        ("RMS e j1 / j2 (mrad)", joints("tracking_rms", 1e3, ".3f")),
+        ("peak τ j1 / j2 (N·m)", joints("peak_torque")),
+        ("energy j1+j2 (J)", energy),
+        ("chattering j1 / j2 (N·m/s)", joints("chattering")),
+        ("diverged", lambda s: f"{s['diverged']}/{s['episodes']}"),
+    ]
+    lines = [
+        f"**{name}** ({episodes} episodes, mean ± 95 % CI)",
+        "",
+        "| controller | " + " | ".join(c for c, _ in columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+    for label, s in rows.items():
+        lines.append(f"| {label} | " + " | ".join(f(s) for _, f in columns) + " |")
+    return "\n".join(lines)
+
+
+def plot_set(
+    name: str,
+    rows: Mapping[str, Mapping[str, Any]],
+    traces: Mapping[str, Mapping[str, list[float]]],
+    folder: Path,
+) -> list[Path]:
+    """``<set>_error.png`` (error over time, one episode) and ``<set>_bars.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    window = 10  # agent steps: 0.1 s at the default 100 Hz
+    kernel = np.ones(window) / window
+    for label, tr in traces.items():
+        if not tr:
+            continue
+        for j, ax in enumerate(axes):
+            e = np.abs(np.asarray(tr[f"e{j + 1}"]))
+            smooth = np.convolve(e, kernel, mode="valid") if len(e) >= window else e
+            ax.plot(np.asarray(tr["t"])[len(e) - len(smooth) :], smooth, label=label, lw=0.9)
+    for j, ax in enumerate(axes):
+        ax.set_ylabel(f"|e{j + 1}| (rad), {window}-step mean")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+    axes[-1].set_xlabel("t (s), sampled at the agent's rate")
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{name}: tracking error, first evaluation seed")
+    fig.tight_layout()
+    p = folder / f"{name}_error.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+
+    labels = list(rows)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, key, title in (
+        (axes[0], "tracking_mean_abs_joints", "mean |e| over both joints (rad)"),
+        (axes[1], "energy_total", "energy, both joints (J)"),
+    ):
+        means = [rows[k][key]["mean"] for k in labels]
+        cis = [rows[k][key]["ci95"] for k in labels]
+        ax.bar(range(len(labels)), means, yerr=cis, capsize=3, color="tab:blue")
+        ax.set_xticks(range(len(labels)))
+        ax.set_xticklabels(labels, rotation=35, ha="right", fontsize=7)
+        ax.set_title(title, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{name}: mean ± 95 % CI")
+    fig.tight_layout()
+    p = folder / f"{name}_bars.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def set_result(labelled: Sequence[tuple[str, list[Episode]]]) -> dict[str, Any]:
+    """The rows, the first-seed traces and the per-episode metrics of one scenario set."""
+    return {
+        "rows": {label: summarize(eps) for label, eps in labelled},
+        "traces": {label: next((e.trace for e in eps if e.trace), {}) for label, eps in labelled},
+        "per_episode": {
+            label: [
+                {"seed": e.seed, "samples": e.samples, "diverged": e.diverged, "metrics": e.metrics}
+                for e in eps
+            ]
+            for label, eps in labelled
+        },
+    }
+
+
+# Environment keywords that change the controller under a zero residual.
+_CONTROLLER_KEYS = frozenset({"baseline", "limiter", "velocity", "dt_ctrl", "n_sub"})
+
+
+def evaluate_all(
+    runs: Sequence[Run],
+    sets: Sequence[str],
+    episodes: int,
+    seed: int,
+    *,
+    baselines: Sequence[str] = hydroarm.PAPER_BASELINES,
+    overrides: Mapping[str, Any] | None = None,
+    policies: Mapping[str, Callable[[NDArray[np.float32]], Any]] | None = None,
+    policy_control: str = "residual",
+) -> dict[str, Any]:
+    """Every row on every set: the baselines, each run, a run's zero residual
+    where it is not already a baseline row (the run changed the controller's
+    settings), and each of ``policies`` (label → callable) in ``policy_control`` mode."""
+    results: dict[str, Any] = {"episodes": episodes, "seed": seed, "sets": {}}
+    for name in sets:
+        labelled: list[tuple[str, list[Episode]]] = []
+
+        def rows_of(policy: Callable[[NDArray[np.float32]], Any], control: str, kw: Any) -> Any:
+            return run_set(
+                name,  # noqa: B023 (called within this iteration only)
+                policy,
+                episodes,
+                seed,
+                control=control,
+                agent_kwargs=kw,
+                overrides=overrides,
+            )
+
+        for b in baselines:
+            labelled.append((b, rows_of(zero_policy, "residual", {"baseline": b})))
+        zero_done: set[str] = set()
+        for run in runs:
+            kw = run.agent_kwargs
+            key = json.dumps(kw, sort_keys=True)
+            changed = bool(_CONTROLLER_KEYS & set(kw)) or kw.get("baseline") not in (
+                None,
+                *baselines,
+            )
+            if run.control == "residual" and changed and key not in zero_done:
+                zero_done.add(key)
+                labelled.append(
+                    (f"zero residual ({run.label})", rows_of(zero_policy, "residual", kw))
+                )
+            labelled.append((run.label, rows_of(run.policy, run.control, kw)))
+        for label, policy in (policies or {}).items():
+            labelled.append((label, rows_of(policy, policy_control, {})))
+        results["sets"][name] = set_result(labelled)
+    return results
+
+
+def verify_baselines(
+    results: Mapping[str, Any],
+    overrides: Mapping[str, Any] | None = None,
+    rtol: float = 1e-10,
+) -> list[str]:
+    """Mismatches between baseline rows and ``hydroarm.evaluate`` (paper and tracking).
+
+    Not bit-exact on ``tracking``: the initial state reaches ``evaluate`` as
+    JSON, and serde_json's default float parsing is not correctly rounded, so
+    it can start one ulp away; over a 10 s episode the closed loop spreads
+    that to ~1e-8 relative in mean |e|. ``paper`` starts at zero and is exact.
+    """
+    problems = []
+    for name, data in results["sets"].items():
+        if name == "hard":
+            continue
+        for label, eps in data["per_episode"].items():
+            if label not in hydroarm.list_baselines():
+                continue
+            for ep in eps:
+                ref = evaluate_reference(name, label, ep["seed"], overrides, ep["samples"])
+                for metric, want in ref.items():
+                    got = ep["metrics"][metric]
+                    if not np.allclose(got, want, rtol=rtol, atol=0.0):
+                        problems.append(
+                            f"{name}/{label}/seed {ep['seed']}: {metric} {got} != {want}"
+                        )
+    return problems
+
+
+def load_callable(spec: str) -> Callable[[NDArray[np.float32]], Any]:
+    """``"package.module:name"`` → that attribute (a policy callable)."""
+    import importlib
+
+    module, sep, name = spec.partition(":")
+    if not sep:
+        raise ValueError(f"--policy expects MODULE:NAME, got {spec!r}")
+    obj = getattr(importlib.import_module(module), name)
+    if not callable(obj):
+        raise ValueError(f"{spec} is not callable")
+    policy: Callable[[NDArray[np.float32]], Any] = obj
+    return policy
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="*", type=Path, help="run folders written by agents/train.py")
+    p.add_argument("--labels", nargs="+", help="row labels of the runs (default: folder names)")
+    p.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="MODULE:NAME",
+        help="also evaluate a callable obs -> action, e.g. agents.examples:proportional_residual",
+    )
+    p.add_argument(
+        "--policy-control",
+        choices=["direct", "residual"],
+        default="residual",
+        help="control mode of the --policy callables",
+    )
+    p.add_argument("--which", choices=["final", "best"], default="final", help="model to load")
+    p.add_argument("--sets", nargs="+", default=list(SCENARIO_SETS), choices=list(SCENARIO_SETS))
+    p.add_argument("--episodes", type=int, default=10, help="episodes per scenario set")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="first episode seed")
+    p.add_argument(
+        "--baselines",
+        nargs="*",
+        default=list(hydroarm.PAPER_BASELINES),
+        help="baseline rows (default: the paper's five)",
+    )
+    p.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=[],
+        action="extend",
+        metavar="KEY=VALUE",
+        help="override every set's environment keywords (e.g. duration=2)",
+    )
+    p.add_argument("--json", type=Path, help="write the results here")
+    p.add_argument("--plots", type=Path, help="write plots into this folder")
+    p.add_argument("--markdown", type=Path, help="write the tables as Markdown here")
+    p.add_argument(
+        "--verify", action="store_true", help="check baseline rows against hydroarm.evaluate"
+    )
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    labels = args.labels or [None] * len(args.runs)
+    if len(labels) != len(args.runs):
+        print("error: --labels needs one label per run", file=sys.stderr)
+        return 2
+    runs = [load_run(f, args.which, lab) for f, lab in zip(args.runs, labels, strict=True)]
+    policies = {spec: load_callable(spec) for spec in args.policy}
+    overrides = parse_kwargs(args.env_kwargs)
+    results = evaluate_all(
+        runs,
+        args.sets,
+        args.episodes,
+        args.seed,
+        baselines=args.baselines,
+        overrides=overrides,
+        policies=policies,
+        policy_control=args.policy_control,
+    )
+    for name, data in results["sets"].items():
+        print(format_table(name, data["rows"], args.episodes))
+        print()
+    status = 0
+    if args.verify:
+        problems = verify_baselines(results, overrides)
+        for line in problems:
+            print(f"MISMATCH {line}")
+        print(f"verify: {'ok' if not problems else f'{len(problems)} mismatches'}")
+        status = 1 if problems else 0
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        results["runs"] = [{"label": r.label, "folder": str(r.folder)} for r in runs]
+        results["overrides"] = overrides
+        args.json.write_text(json.dumps(results, indent=1) + "\n")
+    if args.markdown is not None:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        tables = [format_markdown(n, d["rows"], args.episodes) for n, d in results["sets"].items()]
+        args.markdown.write_text("\n\n".join(tables) + "\n")
+    if args.plots is not None:
+        for name, data in results["sets"].items():
+            plot_set(name, data["rows"], data["traces"], args.plots)
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
