@@ -66,6 +66,7 @@ pub struct MetricsAccumulator {
     energy: [f64; 2],
     chatter_sq: [f64; 2],
     last_tau: Option<[f64; 2]>,
+    dt: f64,
 }
 
 impl MetricsAccumulator {
@@ -82,12 +83,14 @@ impl MetricsAccumulator {
             self.energy[j] += (s.tau[j] * s.theta_dot[j]).abs() * dt;
         }
         if let Some(last) = self.last_tau {
+            // Σ (Δτ)², divided by dt² once in `finish`.
             self.pairs += 1;
             for j in 0..2 {
-                let rate = (s.tau[j] - last[j]) / dt;
-                self.chatter_sq[j] += rate * rate;
+                let step = s.tau[j] - last[j];
+                self.chatter_sq[j] += step * step;
             }
         }
+        self.dt = dt;
         self.last_tau = Some(s.tau);
     }
 
@@ -123,7 +126,9 @@ impl MetricsAccumulator {
             peak_torque: self.torque.max_abs,
             rms_torque: self.torque.rms(n),
             energy: self.energy,
-            chattering: self.chatter_sq.map(|s| (s / pairs).sqrt()),
+            chattering: self
+                .chatter_sq
+                .map(|s| (s / pairs).sqrt() / self.dt.max(f64::MIN_POSITIVE)),
         }
     }
 }

@@ -9,6 +9,9 @@
 //! `w = −s*` and `w = L − s*`, which is exact and free of cancellation because
 //! `s*` lies inside the link.
 
+/// `1/3`, multiplied rather than divided by (a division is ~4× a multiplication).
+const THIRD: f64 = 1.0 / 3.0;
+
 /// `(I_0, I_1)` with `I_k = ∫₀ᴸ s^k |a + b s| (a + b s) ds`.
 #[inline]
 pub fn signed_square_moments(a: f64, b: f64, l: f64) -> (f64, f64) {
@@ -19,8 +22,8 @@ pub fn signed_square_moments(a: f64, b: f64, l: f64) -> (f64, f64) {
         let w0 = -root;
         let w1 = l - root;
         // ∫ |w| w dw = |w| w² / 3 ; ∫ w |w| w dw = |w| w³ / 4.
-        let g2 = |w: f64| w.abs() * w * w / 3.0;
-        let g3 = |w: f64| w.abs() * w * w * w / 4.0;
+        let g2 = |w: f64| w.abs() * w * w * THIRD;
+        let g3 = |w: f64| w.abs() * w * w * w * 0.25;
         let scale = b.abs() * b;
         let i0 = scale * (g2(w1) - g2(w0));
         // s = root + w
@@ -39,8 +42,8 @@ pub fn signed_square_moments(a: f64, b: f64, l: f64) -> (f64, f64) {
         let l2 = l * l;
         let l3 = l2 * l;
         let l4 = l3 * l;
-        let i0 = a * a * l + a * b * l2 + b * b * l3 / 3.0;
-        let i1 = a * a * l2 / 2.0 + 2.0 * a * b * l3 / 3.0 + b * b * l4 / 4.0;
+        let i0 = a * a * l + a * b * l2 + b * b * l3 * THIRD;
+        let i1 = a * a * l2 * 0.5 + 2.0 * a * b * l3 * THIRD + b * b * l4 * 0.25;
         (sign * i0, sign * i1)
     }
 }

@@ -35,20 +35,25 @@ const TINY_ANGLE: f64 = 2e-3;
 /// A control tick's stage increments `dt θ̇` are mostly below [`TINY_ANGLE`].
 #[inline]
 fn cos_sin_increment(delta: f64) -> (f64, f64) {
+    // Taylor coefficients as constants: multiplications, no divisions.
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const S9: f64 = 1.0 / 362_880.0;
+    const S11: f64 = -1.0 / 39_916_800.0;
+    const C2: f64 = -1.0 / 2.0;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
+    const C8: f64 = 1.0 / 40_320.0;
+    const C10: f64 = -1.0 / 3_628_800.0;
     let x2 = delta * delta;
     if delta.abs() <= TINY_ANGLE {
-        let sin = delta * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0));
-        let cos = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0));
+        let sin = delta * (1.0 + x2 * (S3 + x2 * S5));
+        let cos = 1.0 + x2 * (C2 + x2 * (C4 + x2 * C6));
         (cos, sin)
     } else if delta.abs() <= SMALL_ANGLE {
-        let sin = delta
-            * (1.0
-                - x2 / 6.0
-                    * (1.0
-                        - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (1.0 - x2 / 110.0)))));
-        let cos = 1.0
-            - x2 / 2.0
-                * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (1.0 - x2 / 90.0))));
+        let sin = delta * (1.0 + x2 * (S3 + x2 * (S5 + x2 * (S7 + x2 * (S9 + x2 * S11)))));
+        let cos = 1.0 + x2 * (C2 + x2 * (C4 + x2 * (C6 + x2 * (C8 + x2 * C10))));
         (cos, sin)
     } else {
         let (s, c) = delta.sin_cos();
