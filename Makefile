@@ -32,7 +32,7 @@ help:
 	@echo "make develop    build the extension (release) into .venv when sources changed"
 	@echo "make fmt        format Rust and Python sources"
 	@echo "make lint       rustfmt --check, clippy, ruff, mypy --strict, stubtest"
-	@echo "make bench      cargo bench"
+	@echo "make bench      cargo bench (criterion), then hydroarm bench (throughput vs Acrobot)"
 
 venv: $(VENV_STAMP)
 
@@ -77,8 +77,9 @@ fmt: $(VENV_STAMP)
 	$(VENV)/bin/ruff check --fix $(PY_DIRS)
 	$(VENV)/bin/ruff format $(PY_DIRS)
 
-bench:
+bench: develop
 	cargo bench --workspace
+	$(VENV)/bin/hydroarm bench
 
 clean:
 	rm -f $(NATIVE) $(VENV_STAMP)
