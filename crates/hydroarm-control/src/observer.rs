@@ -135,6 +135,12 @@ impl ObserverParams {
         }
         Ok(())
     }
+
+    /// The validated gains `[k1, k2, k3]`.
+    fn gains(&self) -> Result<[f64; 3]> {
+        self.validate()?;
+        Ok([self.k1, self.k2, self.k3])
+    }
 }
 
 /// Linear ESO (paper ref. [28]).
@@ -146,10 +152,7 @@ pub struct Eso {
 impl Eso {
     /// Builds the observer from the gains `k1, k2, k3` of `params`.
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self {
-            k: [params.k1, params.k2, params.k3],
-        })
+        Ok(Self { k: params.gains()? })
     }
 }
 
@@ -174,10 +177,7 @@ pub struct FtesoRef29 {
 impl FtesoRef29 {
     /// Builds the observer from the gains `k1, k2, k3` of `params`.
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self {
-            k: [params.k1, params.k2, params.k3],
-        })
+        Ok(Self { k: params.gains()? })
     }
 }
 
@@ -214,7 +214,7 @@ pub struct Fteso {
 impl Fteso {
     /// Builds the observer from `params`.
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        params.validate()?;
+        let k = params.gains()?;
         let alpha = [params.alpha1, params.alpha2, params.alpha3];
         let multiple = |a: f64| {
             let r = a / alpha[2];
@@ -223,7 +223,7 @@ impl Fteso {
         };
         let multiples = multiple(alpha[0]).zip(multiple(alpha[1]));
         Ok(Self {
-            k: [params.k1, params.k2, params.k3],
+            k,
             alpha,
             eta: [params.eta1, params.eta2, params.eta3],
             multiples,

@@ -257,17 +257,15 @@ impl EnvConfig {
 
     /// Checks every field; the error names the field (as a dotted path) and the value.
     pub fn validate(&self) -> Result<()> {
+        crate::tick::check_loop_fields(self.dt_ctrl, self.n_sub, self.sensor_noise)?;
         check(
             "dt_ctrl",
             self.dt_ctrl,
-            self.dt_ctrl > 0.0 && self.dt_ctrl <= 0.1,
-            "must be in (0, 0.1] s",
+            self.dt_ctrl <= 0.1,
+            "must be at most 0.1 s",
         )?;
         if self.frame_skip == 0 {
             return Err(invalid("frame_skip", 0, "must be at least 1"));
-        }
-        if self.n_sub == 0 {
-            return Err(invalid("n_sub", 0, "must be at least 1"));
         }
         check(
             "duration",
@@ -279,12 +277,6 @@ impl EnvConfig {
             "residual_scale",
             self.residual_scale,
             self.residual_scale >= 0.0,
-            "must not be negative",
-        )?;
-        check(
-            "sensor_noise",
-            self.sensor_noise,
-            self.sensor_noise >= 0.0,
             "must not be negative",
         )?;
         check(

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check, invalid, Result};
 use crate::metrics::{Metrics, MetricsAccumulator};
-use crate::tick::{final_record, tick, Drive, Lane, LoopSettings, TickOutcome, TickRecord};
+use crate::tick::{
+    check_loop_fields, final_record, tick, Drive, Lane, LoopSettings, TickOutcome, TickRecord,
+};
 
 /// One closed-loop run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,27 +68,13 @@ impl EvaluateConfig {
 
     /// Checks the run's own fields (the parts are checked when built).
     pub fn validate(&self) -> Result<()> {
-        check(
-            "dt_ctrl",
-            self.dt_ctrl,
-            self.dt_ctrl > 0.0,
-            "must be positive",
-        )?;
+        check_loop_fields(self.dt_ctrl, self.n_sub, self.sensor_noise)?;
         check(
             "duration",
             self.duration,
             self.duration > 0.0,
             "must be positive",
         )?;
-        check(
-            "sensor_noise",
-            self.sensor_noise,
-            self.sensor_noise >= 0.0,
-            "must not be negative",
-        )?;
-        if self.n_sub == 0 {
-            return Err(invalid("n_sub", 0, "must be at least 1"));
-        }
         if self.ticks() > 100_000_000 {
             return Err(invalid(
                 "duration",
@@ -241,19 +229,13 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     let plant = Plant::new(config.plant)?;
     let mut rng = stream_rng(config.seed, 0);
     let mut scenario = Scenario::new(&config.scenario, config.duration, &mut rng)?;
-    let settings = LoopSettings {
-        dt_ctrl: config.dt_ctrl,
-        n_sub: config.n_sub,
-        sensor_noise: config.sensor_noise,
-        continuous_disturbance: config.continuous_disturbance,
-    };
-    if config.continuous_disturbance && !scenario.disturbance.is_smooth() {
-        return Err(invalid(
-            "continuous_disturbance",
-            true,
-            "needs a smooth disturbance (none, paper, sines, bias or sums of them)",
-        ));
-    }
+    let settings = LoopSettings::new(
+        config.dt_ctrl,
+        config.n_sub,
+        config.sensor_noise,
+        config.continuous_disturbance,
+        &scenario.disturbance,
+    )?;
     let ticks = config.ticks();
     let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl);
     let mut lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);

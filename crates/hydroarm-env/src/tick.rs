@@ -13,10 +13,11 @@
 
 use hydroarm_control::{Baseline, ObserverState};
 use hydroarm_plant::{Plant, State};
-use hydroarm_scenario::{RefSample, Scenario, ScenarioRng};
+use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::error::{check, invalid, Result};
 use crate::metrics::Sample;
 
 /// The evolving state of one closed loop.
@@ -84,6 +85,47 @@ pub struct LoopSettings {
     pub continuous_disturbance: bool,
 }
 
+impl LoopSettings {
+    /// Settings for a loop driven by `disturbance`; a continuous disturbance
+    /// must be smooth (it has no stage values otherwise).
+    pub fn new(
+        dt_ctrl: f64,
+        n_sub: u32,
+        sensor_noise: f64,
+        continuous_disturbance: bool,
+        disturbance: &Disturbance,
+    ) -> Result<Self> {
+        check_loop_fields(dt_ctrl, n_sub, sensor_noise)?;
+        if continuous_disturbance && !disturbance.is_smooth() {
+            return Err(invalid(
+                "continuous_disturbance",
+                true,
+                "needs a smooth disturbance (none, paper, sines, bias or sums of them)",
+            ));
+        }
+        Ok(Self {
+            dt_ctrl,
+            n_sub,
+            sensor_noise,
+            continuous_disturbance,
+        })
+    }
+}
+
+/// The checks every closed-loop configuration shares.
+pub(crate) fn check_loop_fields(dt_ctrl: f64, n_sub: u32, sensor_noise: f64) -> Result<()> {
+    check("dt_ctrl", dt_ctrl, dt_ctrl > 0.0, "must be positive")?;
+    if n_sub == 0 {
+        return Err(invalid("n_sub", 0, "must be at least 1"));
+    }
+    check(
+        "sensor_noise",
+        sensor_noise,
+        sensor_noise >= 0.0,
+        "must not be negative",
+    )
+}
+
 /// Everything observed at one tick, before the plant moves.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickRecord {
@@ -97,8 +139,6 @@ pub struct TickRecord {
     pub reference: RefSample,
     /// Observer estimates before their update.
     pub xhat: ObserverState,
-    /// `x̂̇1` at this tick.
-    pub xhat1_dot: Vector2<f64>,
     /// True lumped disturbance `x3` at `t_k`.
     pub x3: Vector2<f64>,
     /// External disturbance `d_w(t_k)`.
@@ -162,7 +202,6 @@ fn control(
         y,
         reference,
         xhat,
-        xhat1_dot: command.rates.xhat1_dot,
         x3: Vector2::zeros(),
         d,
         tau_w_baseline: command.tau_w,

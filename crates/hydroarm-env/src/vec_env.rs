@@ -258,13 +258,13 @@ impl VecEnv {
         let plant = Plant::new(config.plant)?;
         let mut rng = stream_rng(0, 0);
         let placeholder = Scenario::new(&scenario, config.duration, &mut rng)?;
-        if config.continuous_disturbance && !placeholder.disturbance.is_smooth() {
-            return Err(crate::error::invalid(
-                "continuous_disturbance",
-                true,
-                "needs a smooth disturbance (none, paper, sines, bias or sums of them)",
-            ));
-        }
+        let settings = LoopSettings::new(
+            config.dt_ctrl,
+            config.n_sub,
+            config.sensor_noise,
+            config.continuous_disturbance,
+            &placeholder.disturbance,
+        )?;
         let pool = match config.num_threads {
             0 | 1 => None,
             n => Some(
@@ -277,12 +277,7 @@ impl VecEnv {
             ),
         };
         let shared = Shared {
-            settings: LoopSettings {
-                dt_ctrl: config.dt_ctrl,
-                n_sub: config.n_sub,
-                sensor_noise: config.sensor_noise,
-                continuous_disturbance: config.continuous_disturbance,
-            },
+            settings,
             episode_steps: config.episode_steps(),
             phi: config.limiter.phi_max,
             obs_dim,
