@@ -178,9 +178,23 @@ fn metrics_window_excludes_the_transient() {
     let late = out.traces.metrics(2.0);
     assert_eq!(late.samples, 180_001);
     assert_eq!(all.samples, 200_001);
-    // The transient holds the largest errors and torques.
-    assert!(late.tracking_max[0] <= all.tracking_max[0]);
+    // The transient holds the largest errors: strictly larger than any past 2 s.
+    for j in 0..2 {
+        assert!(late.tracking_max[j] < all.tracking_max[j], "joint {j}");
+    }
     assert!(late.observer_disturbance_rms[0] < all.observer_disturbance_rms[0]);
+    // The window's mean is the mean over exactly the samples with t ≥ 2 s.
+    let (theta, theta_d) = (
+        out.traces.get("theta").unwrap(),
+        out.traces.get("theta_d").unwrap(),
+    );
+    let first = out.traces.t.iter().position(|&t| t >= 2.0 - 1e-12).unwrap();
+    let n = (out.traces.len() - first) as f64;
+    let mean0: f64 = (first..out.traces.len())
+        .map(|k| (theta_d[2 * k] - theta[2 * k]).abs())
+        .sum::<f64>()
+        / n;
+    assert!((late.tracking_mean_abs[0] - mean0).abs() <= 1e-12 * mean0);
 }
 
 #[test]

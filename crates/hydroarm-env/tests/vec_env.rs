@@ -299,6 +299,21 @@ fn invalid_config_names_the_field() {
             },
             "plant.m1",
         ),
+        (
+            // The default disturbance holds Ornstein–Uhlenbeck noise: no stage values.
+            EnvConfig {
+                continuous_disturbance: true,
+                ..EnvConfig::default()
+            },
+            "continuous_disturbance",
+        ),
+        (
+            EnvConfig {
+                dt_ctrl: 0.5,
+                ..EnvConfig::default()
+            },
+            "dt_ctrl",
+        ),
     ];
     for (config, field) in cases {
         let msg = VecEnv::new(config, 1).unwrap_err().to_string();
