@@ -25,6 +25,7 @@ from typing_extensions import Unpack
 
 from hydroarm import _native
 from hydroarm._native import ConfigError, PlantParams
+from hydroarm._native import VecEnv as NativeVecEnv
 from hydroarm.envs.render import Geometry, HumanViewer, render_frame, tile
 from hydroarm.evaluate import METRIC_NAMES
 
@@ -220,7 +221,35 @@ def _metrics(native: Mapping[str, Any]) -> dict[str, list[float]]:
     return {name: list(native[name]) for name in METRIC_NAMES}
 
 
-class TrackingEnv(gym.Env[NDArray[np.float32], NDArray[Any]]):
+class _NativeBatch:
+    """What both environment classes read off their native batch."""
+
+    _native: NativeVecEnv
+    _task: str
+
+    @property
+    def native(self) -> NativeVecEnv:
+        """The native batch (its arrays are rewritten in place by every call)."""
+        return self._native
+
+    @property
+    def task(self) -> str:
+        """``"tracking"`` or ``"paper"``."""
+        return self._task
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration (a fresh dict on every access)."""
+        config: dict[str, Any] = json.loads(self._native.config)
+        return config
+
+    @property
+    def episode_steps(self) -> int:
+        """Agent steps per episode (the native truncation)."""
+        return self._native.episode_steps
+
+
+class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     r"""Joint-space trajectory tracking with a two-link underwater manipulator.
 
     ## Description
@@ -433,7 +462,6 @@ class TrackingEnv(gym.Env[NDArray[np.float32], NDArray[Any]]):
     ) -> None:
         self._task = task
         self._native = native
-        self._config_json = native.config
         config = self.config
         self.render_mode = render_mode
         self.render_size = int(render_size)
@@ -447,28 +475,7 @@ class TrackingEnv(gym.Env[NDArray[np.float32], NDArray[Any]]):
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
-    # -- the batch -----------------------------------------------------------
-
-    @property
-    def native(self) -> _native.VecEnv:
-        """The native batch of one environment (its arrays are rewritten in place)."""
-        return self._native
-
-    @property
-    def task(self) -> str:
-        """``"tracking"`` or ``"paper"``."""
-        return self._task
-
-    @property
-    def config(self) -> dict[str, Any]:
-        """The resolved configuration (a fresh dict on every access)."""
-        config: dict[str, Any] = json.loads(self._config_json)
-        return config
-
-    @property
-    def episode_steps(self) -> int:
-        """Agent steps per episode (the native truncation)."""
-        return self._native.episode_steps
+    # -- the batch (see _NativeBatch) ------------------------------------------
 
     @property
     def dt(self) -> float:
@@ -564,7 +571,7 @@ class TrackingEnv(gym.Env[NDArray[np.float32], NDArray[Any]]):
     def __getstate__(self) -> dict[str, Any]:
         return {
             "task": self._task,
-            "config": self._config_json,
+            "config": self._native.config,
             "render_mode": self.render_mode,
             "render_size": self.render_size,
             "np_random": self._np_random,
@@ -583,7 +590,7 @@ class TrackingEnv(gym.Env[NDArray[np.float32], NDArray[Any]]):
         return f"TrackingEnv(task={self._task!r}, control={self.config['control']!r})"
 
 
-class TrackingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[Any], NDArray[Any]]):
+class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any], NDArray[Any]]):
     r"""``num_envs`` tracking environments stepped together in native code.
 
     One native batch (``hydroarm._native.VecEnv``): environment ``i`` behaves
@@ -696,7 +703,6 @@ class TrackingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[Any], NDArray[Any
             )
         self._task = task
         self._native = native
-        self._config_json = native.config
         parsed = self.config
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
@@ -716,28 +722,7 @@ class TrackingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[Any], NDArray[Any
         self._seeded = np.zeros(self.num_envs, dtype=bool)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
-    # -- the batch -----------------------------------------------------------
-
-    @property
-    def native(self) -> _native.VecEnv:
-        """The native batch (its arrays are rewritten in place by every call)."""
-        return self._native
-
-    @property
-    def task(self) -> str:
-        """``"tracking"`` or ``"paper"``."""
-        return self._task
-
-    @property
-    def config(self) -> dict[str, Any]:
-        """The resolved configuration (a fresh dict on every access)."""
-        config: dict[str, Any] = json.loads(self._config_json)
-        return config
-
-    @property
-    def episode_steps(self) -> int:
-        """Agent steps per episode (the native truncation)."""
-        return self._native.episode_steps
+    # -- the batch (see _NativeBatch) ------------------------------------------
 
     def state(self, index: int) -> NDArray[np.float64]:
         """The true state ``[θ1, θ2, θ̇1, θ̇2]`` of environment ``index``."""
