@@ -10,15 +10,17 @@
 //!    the applied `τ_k`;
 //! 3. [`Baseline::observe`]: forward-Euler observer step with `τ_k`.
 
-use hydroarm_plant::{solve_symmetric, Plant, PlantParams};
+use hydroarm_plant::fast::sin_cos;
+use hydroarm_plant::{solve_symmetric, Pair, Plant, PlantParams, Sym};
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, Result};
-use crate::law::{AnyLaw, ControlLaw, LawInput, LawKind, SlidingModeParams};
+use crate::law::{AnyLaw, ControlLaw, LawInputLanes, LawKind, SlidingModeParams};
 use crate::limiter::{Limiter, LimiterParams};
 use crate::observer::{
-    AnyObserver, Observer, ObserverKind, ObserverParams, ObserverRates, ObserverState,
+    pair, AnyObserver, Observer, ObserverKind, ObserverLanes, ObserverParams, ObserverRates,
+    ObserverState, RatesLanes,
 };
 
 /// Which signal stands for `ė`'s velocity part.
@@ -140,6 +142,17 @@ pub struct Command {
     pub mass_matrix: Matrix2<f64>,
 }
 
+/// [`Command`] for `L` lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandLanes<const L: usize> {
+    /// The observer's right-hand side without the input term.
+    pub rates: RatesLanes<L>,
+    /// The law's commanded torque `τw` (N·m).
+    pub tau_w: Pair<L>,
+    /// The nominal `Mw(y)` the law and the observer's input term use.
+    pub mass_matrix: Sym<L>,
+}
+
 /// A built baseline controller. Immutable; the observer state is the caller's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Baseline {
@@ -192,24 +205,58 @@ impl Baseline {
         theta_d_dot: &Vector2<f64>,
         theta_d_ddot: &Vector2<f64>,
     ) -> Command {
-        let rates = self.observer.rates(xhat, y);
-        let mass_matrix = self.nominal.mass_matrix_cos(y[1].cos());
+        let c = self.command_lanes(
+            &ObserverLanes::from(xhat),
+            &pair(y),
+            &[pair(theta_d), pair(theta_d_dot), pair(theta_d_ddot)],
+        );
+        Command {
+            rates: c.rates.get(0),
+            tau_w: Vector2::new(c.tau_w[0].0[0], c.tau_w[1].0[0]),
+            mass_matrix: c.mass_matrix.matrix(0),
+        }
+    }
+
+    /// [`Baseline::command`] for `L` lanes; `reference` is `[θd, θ̇d, θ̈d]`.
+    #[inline(always)]
+    pub fn command_lanes<const L: usize>(
+        &self,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+        reference: &[Pair<L>; 3],
+    ) -> CommandLanes<L> {
+        let [theta_d, theta_d_dot, theta_d_ddot] = reference;
+        let rates = self.observer.rates_lanes(xhat, y);
+        let mass_matrix = self.nominal.model().mass_matrix_lanes(sin_cos(y[1]).1);
         let velocity = match self.config.velocity {
             Velocity::Xhat1Dot => rates.xhat1_dot,
             Velocity::Xhat2 => xhat.xhat2,
         };
-        let input = LawInput {
-            e: theta_d - xhat.xhat1,
-            e_dot: theta_d_dot - velocity,
+        let input = LawInputLanes {
+            e: [theta_d[0] - xhat.xhat1[0], theta_d[1] - xhat.xhat1[1]],
+            e_dot: [theta_d_dot[0] - velocity[0], theta_d_dot[1] - velocity[1]],
             theta_d_ddot: *theta_d_ddot,
             xhat3: xhat.xhat3,
             mass_matrix,
         };
-        Command {
+        CommandLanes {
             rates,
-            tau_w: self.law.torque(&input),
+            tau_w: self.law.torque_lanes(&input),
             mass_matrix,
         }
+    }
+
+    /// [`Baseline::observe`] for `L` lanes.
+    #[inline(always)]
+    pub fn observe_lanes<const L: usize>(
+        &self,
+        xhat: &ObserverLanes<L>,
+        command: &CommandLanes<L>,
+        tau: &Pair<L>,
+        dt: f64,
+    ) -> ObserverLanes<L> {
+        let input_accel = command.mass_matrix.solve(tau);
+        command.rates.euler_step(xhat, &input_accel, dt)
     }
 
     /// The applied torque for a commanded `τw` at time `t` since the episode start.

@@ -14,7 +14,11 @@
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
+use hydroarm_plant::fast::{pow, tanh};
+use hydroarm_plant::{Lanes, Pair, Sym};
+
 use crate::error::{check, ControlError, Result};
+use crate::observer::pair;
 
 /// What a law sees at one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,10 +35,43 @@ pub struct LawInput {
     pub mass_matrix: Matrix2<f64>,
 }
 
+/// [`LawInput`] for `L` lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawInputLanes<const L: usize> {
+    /// `e = θd − x̂1`.
+    pub e: Pair<L>,
+    /// `ė`.
+    pub e_dot: Pair<L>,
+    /// `θ̈d`.
+    pub theta_d_ddot: Pair<L>,
+    /// `x̂3`.
+    pub xhat3: Pair<L>,
+    /// `Mw(y)`.
+    pub mass_matrix: Sym<L>,
+}
+
 /// A control law giving the commanded torque `τw`.
 pub trait ControlLaw {
+    /// `τw` for this tick, for `L` lanes.
+    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L>;
+
     /// `τw` for this tick.
-    fn torque(&self, input: &LawInput) -> Vector2<f64>;
+    fn torque(&self, input: &LawInput) -> Vector2<f64> {
+        let m = &input.mass_matrix;
+        let lanes = LawInputLanes {
+            e: pair(&input.e),
+            e_dot: pair(&input.e_dot),
+            theta_d_ddot: pair(&input.theta_d_ddot),
+            xhat3: pair(&input.xhat3),
+            mass_matrix: Sym {
+                m11: Lanes([m[(0, 0)]]),
+                m12: Lanes([m[(0, 1)]]),
+                m22: Lanes([m[(1, 1)]]),
+            },
+        };
+        let tau = self.torque_lanes(&lanes);
+        Vector2::new(tau[0].0[0], tau[1].0[0])
+    }
 }
 
 /// Gains of the three sliding-mode laws; `Default` is the paper's.
@@ -162,27 +199,27 @@ impl SlidingMode {
         })
     }
 
-    #[inline]
-    fn torque(&self, input: &LawInput) -> Vector2<f64> {
+    #[inline(always)]
+    fn torque<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
         let p = &self.params;
-        let mut bracket = Vector2::zeros();
+        let mut bracket = [Lanes::splat(0.0); 2];
         for i in 0..2 {
             let (e, e_dot) = (input.e[i], input.e_dot[i]);
             let mut s = e_dot;
             let mut b = input.theta_d_ddot[i] - input.xhat3[i];
             if self.linear {
-                s += p.k1[i] * e;
-                b += p.k1[i] * e_dot;
+                s = s + p.k1[i] * e;
+                b = b + p.k1[i] * e_dot;
             }
             if self.terminal {
                 // |e|^(r−1), and sig^r(e) = |e|^(r−1) e.
-                let pow = e.abs().powf(self.ratio - 1.0);
-                s += p.k2[i] * pow * e;
-                b += self.ratio * p.k2[i] * pow * e_dot;
+                let pow = pow(e.abs(), self.ratio - 1.0);
+                s = s + p.k2[i] * pow * e;
+                b = b + self.ratio * p.k2[i] * pow * e_dot;
             }
-            bracket[i] = b + p.epsilon * (p.psi * s).tanh() + p.varpi * s;
+            bracket[i] = b + p.epsilon * tanh(s * p.psi) + p.varpi * s;
         }
-        input.mass_matrix * bracket
+        input.mass_matrix.mul(&bracket)
     }
 }
 
@@ -200,8 +237,8 @@ macro_rules! sliding_law {
         }
 
         impl ControlLaw for $name {
-            #[inline]
-            fn torque(&self, input: &LawInput) -> Vector2<f64> {
+            #[inline(always)]
+            fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
                 self.0.torque(input)
             }
         }
@@ -244,12 +281,12 @@ impl AnyLaw {
 }
 
 impl ControlLaw for AnyLaw {
-    #[inline]
-    fn torque(&self, input: &LawInput) -> Vector2<f64> {
+    #[inline(always)]
+    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
         match self {
-            AnyLaw::Gftsmc(l) => l.torque(input),
-            AnyLaw::Smc(l) => l.torque(input),
-            AnyLaw::Ftsmc(l) => l.torque(input),
+            AnyLaw::Gftsmc(l) => l.torque_lanes(input),
+            AnyLaw::Smc(l) => l.torque_lanes(input),
+            AnyLaw::Ftsmc(l) => l.torque_lanes(input),
         }
     }
 }

@@ -12,11 +12,15 @@ mod limiter;
 pub mod math;
 mod observer;
 
-pub use baseline::{list_baselines, Baseline, BaselineConfig, Command, Velocity, PAPER_BASELINES};
+pub use baseline::{
+    list_baselines, Baseline, BaselineConfig, Command, CommandLanes, Velocity, PAPER_BASELINES,
+};
 pub use error::{ControlError, Result};
-pub use law::{AnyLaw, ControlLaw, Ftsmc, Gftsmc, LawInput, LawKind, SlidingModeParams, Smc};
+pub use law::{
+    AnyLaw, ControlLaw, Ftsmc, Gftsmc, LawInput, LawInputLanes, LawKind, SlidingModeParams, Smc,
+};
 pub use limiter::{Limiter, LimiterParams};
 pub use observer::{
-    AnyObserver, Eso, Fteso, FtesoRef29, Observer, ObserverKind, ObserverParams, ObserverRates,
-    ObserverState,
+    AnyObserver, Eso, Fteso, FtesoRef29, Observer, ObserverKind, ObserverLanes, ObserverParams,
+    ObserverRates, ObserverState, RatesLanes,
 };

@@ -3,6 +3,8 @@
 //! the episode started. The smooth start removes the initial torque spike;
 //! the clamp respects the actuator.
 
+use hydroarm_plant::fast::exp;
+use hydroarm_plant::{Lanes, Pair};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -64,21 +66,35 @@ impl Limiter {
     /// The smooth-start factor `1 − exp(−μ t)`.
     #[inline]
     pub fn ramp(&self, t: f64) -> f64 {
-        let x = self.params.mu * t;
-        if x > RAMP_DONE {
-            1.0
-        } else {
-            1.0 - (-x).exp()
+        self.ramp_lanes(Lanes([t])).0[0]
+    }
+
+    /// [`Limiter::ramp`] for `L` lanes; `exp` is skipped once every lane is
+    /// past the ramp.
+    #[inline(always)]
+    pub fn ramp_lanes<const L: usize>(&self, t: Lanes<L>) -> Lanes<L> {
+        let x = t * self.params.mu;
+        let done = x.gt(Lanes::splat(RAMP_DONE));
+        if done.all() {
+            return Lanes::splat(1.0);
         }
+        done.select(Lanes::splat(1.0), 1.0 - exp(-x))
     }
 
     /// The applied torque for the commanded `τw` at time `t`.
     #[inline]
     pub fn apply(&self, tau_w: &Vector2<f64>, t: f64) -> Vector2<f64> {
+        let tau = self.apply_lanes(&[Lanes([tau_w[0]]), Lanes([tau_w[1]])], Lanes([t]));
+        Vector2::new(tau[0].0[0], tau[1].0[0])
+    }
+
+    /// [`Limiter::apply`] for `L` lanes, each at its own time `t`.
+    #[inline(always)]
+    pub fn apply_lanes<const L: usize>(&self, tau_w: &Pair<L>, t: Lanes<L>) -> Pair<L> {
         if !self.enabled {
             return *tau_w;
         }
-        let ramp = self.ramp(t);
+        let ramp = self.ramp_lanes(t);
         let phi = self.params.phi_max;
         tau_w.map(|x| (x * ramp).clamp(-phi, phi))
     }

@@ -19,11 +19,12 @@
 //! gives everything but the input term, and [`ObserverRates::euler_step`]
 //! adds `Mw⁻¹(y) τ` and advances the estimates by forward Euler.
 
+use hydroarm_plant::fast::{pow, sgn};
+use hydroarm_plant::{Lanes, Pair};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, Result};
-use crate::math::sgn;
 
 /// The estimates `x̂1` (angle), `x̂2` (velocity), `x̂3` (lumped disturbance).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -57,19 +58,144 @@ impl ObserverRates {
         input_accel: &Vector2<f64>,
         dt: f64,
     ) -> ObserverState {
+        RatesLanes::from(self)
+            .euler_step(&ObserverLanes::from(xhat), &pair(input_accel), dt)
+            .get(0)
+    }
+}
+
+/// `L` observer states, one lane each: the batched form of [`ObserverState`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ObserverLanes<const L: usize> {
+    /// Angle estimates `x̂1` (rad).
+    pub xhat1: Pair<L>,
+    /// Velocity estimates `x̂2` (rad/s).
+    pub xhat2: Pair<L>,
+    /// Lumped-disturbance estimates `x̂3` (rad/s²).
+    pub xhat3: Pair<L>,
+}
+
+impl<const L: usize> ObserverLanes<L> {
+    /// Lane `l`.
+    #[inline]
+    pub fn get(&self, l: usize) -> ObserverState {
+        let v = |p: &Pair<L>| Vector2::new(p[0].0[l], p[1].0[l]);
         ObserverState {
-            xhat1: xhat.xhat1 + self.xhat1_dot * dt,
-            xhat2: xhat.xhat2 + (self.xhat2_dot_free + input_accel) * dt,
-            xhat3: xhat.xhat3 + self.xhat3_dot * dt,
+            xhat1: v(&self.xhat1),
+            xhat2: v(&self.xhat2),
+            xhat3: v(&self.xhat3),
         }
     }
+
+    /// Sets lane `l`.
+    #[inline]
+    pub fn set(&mut self, l: usize, x: &ObserverState) {
+        for j in 0..2 {
+            self.xhat1[j].0[l] = x.xhat1[j];
+            self.xhat2[j].0[l] = x.xhat2[j];
+            self.xhat3[j].0[l] = x.xhat3[j];
+        }
+    }
+
+    /// Whether each lane's estimates are finite.
+    #[inline(always)]
+    pub fn is_finite(&self) -> hydroarm_plant::Mask<L> {
+        let mut m = self.xhat1[0].is_finite();
+        for p in [&self.xhat1, &self.xhat2, &self.xhat3] {
+            m = m & p[0].is_finite() & p[1].is_finite();
+        }
+        m
+    }
+
+    /// Lanes of `a` where `mask` is set, of `b` elsewhere.
+    #[inline(always)]
+    pub fn select(mask: hydroarm_plant::Mask<L>, a: &Self, b: &Self) -> Self {
+        let pick = |x: &Pair<L>, y: &Pair<L>| [mask.select(x[0], y[0]), mask.select(x[1], y[1])];
+        Self {
+            xhat1: pick(&a.xhat1, &b.xhat1),
+            xhat2: pick(&a.xhat2, &b.xhat2),
+            xhat3: pick(&a.xhat3, &b.xhat3),
+        }
+    }
+}
+
+impl From<&ObserverState> for ObserverLanes<1> {
+    fn from(x: &ObserverState) -> Self {
+        Self {
+            xhat1: pair(&x.xhat1),
+            xhat2: pair(&x.xhat2),
+            xhat3: pair(&x.xhat3),
+        }
+    }
+}
+
+/// The batched form of [`ObserverRates`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RatesLanes<const L: usize> {
+    /// `x̂̇1`.
+    pub xhat1_dot: Pair<L>,
+    /// `x̂̇2 − Mw⁻¹(y) τ`.
+    pub xhat2_dot_free: Pair<L>,
+    /// `x̂̇3`.
+    pub xhat3_dot: Pair<L>,
+}
+
+impl<const L: usize> RatesLanes<L> {
+    /// Forward-Euler step of length `dt` with the input acceleration `Mw⁻¹(y) τ`.
+    #[inline(always)]
+    pub fn euler_step(
+        &self,
+        xhat: &ObserverLanes<L>,
+        input_accel: &Pair<L>,
+        dt: f64,
+    ) -> ObserverLanes<L> {
+        let mut out = *xhat;
+        for j in 0..2 {
+            out.xhat1[j] = xhat.xhat1[j] + self.xhat1_dot[j] * dt;
+            out.xhat2[j] = xhat.xhat2[j] + (self.xhat2_dot_free[j] + input_accel[j]) * dt;
+            out.xhat3[j] = xhat.xhat3[j] + self.xhat3_dot[j] * dt;
+        }
+        out
+    }
+
+    /// Lane `l`.
+    pub fn get(&self, l: usize) -> ObserverRates {
+        let v = |p: &Pair<L>| Vector2::new(p[0].0[l], p[1].0[l]);
+        ObserverRates {
+            xhat1_dot: v(&self.xhat1_dot),
+            xhat2_dot_free: v(&self.xhat2_dot_free),
+            xhat3_dot: v(&self.xhat3_dot),
+        }
+    }
+}
+
+impl From<&ObserverRates> for RatesLanes<1> {
+    fn from(r: &ObserverRates) -> Self {
+        Self {
+            xhat1_dot: pair(&r.xhat1_dot),
+            xhat2_dot_free: pair(&r.xhat2_dot_free),
+            xhat3_dot: pair(&r.xhat3_dot),
+        }
+    }
+}
+
+/// One lane holding `v`.
+pub(crate) fn pair(v: &Vector2<f64>) -> Pair<1> {
+    [Lanes([v[0]]), Lanes([v[1]])]
 }
 
 /// An extended state observer of the per-joint double integrator
 /// `θ̈ = x3 + Mw⁻¹ τ`.
 pub trait Observer {
+    /// The right-hand side terms that do not depend on the input, for `L`
+    /// lanes (each lane its own joint pair).
+    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L>;
+
     /// The right-hand side terms that do not depend on the input.
-    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates;
+    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+        self.rates_lanes(&ObserverLanes::from(xhat), &pair(y))
+            .get(0)
+    }
 }
 
 /// Observer gains and exponents; `Default` is the paper's Table 3, the same
@@ -157,14 +283,16 @@ impl Eso {
 }
 
 impl Observer for Eso {
-    #[inline]
-    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
-        let err = xhat.xhat1 - y;
-        ObserverRates {
-            xhat1_dot: xhat.xhat2 - err * self.k[0],
-            xhat2_dot_free: xhat.xhat3 - err * self.k[1],
-            xhat3_dot: -err * self.k[2],
+    #[inline(always)]
+    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+        let mut out = RatesLanes::default();
+        for i in 0..2 {
+            let err = xhat.xhat1[i] - y[i];
+            out.xhat1_dot[i] = xhat.xhat2[i] - err * self.k[0];
+            out.xhat2_dot_free[i] = xhat.xhat3[i] - err * self.k[1];
+            out.xhat3_dot[i] = -err * self.k[2];
         }
+        out
     }
 }
 
@@ -182,9 +310,9 @@ impl FtesoRef29 {
 }
 
 impl Observer for FtesoRef29 {
-    #[inline]
-    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
-        let mut out = ObserverRates::default();
+    #[inline(always)]
+    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+        let mut out = RatesLanes::default();
         for i in 0..2 {
             let err = xhat.xhat1[i] - y[i];
             let s = sgn(err);
@@ -231,26 +359,26 @@ impl Fteso {
     }
 
     /// `(|x|^α1, |x|^α2, |x|^α3)` for `x ≥ 0`.
-    #[inline]
-    fn powers(&self, x: f64) -> (f64, f64, f64) {
+    #[inline(always)]
+    fn powers<const L: usize>(&self, x: Lanes<L>) -> (Lanes<L>, Lanes<L>, Lanes<L>) {
         match self.multiples {
             Some((n1, n2)) => {
-                let p3 = x.powf(self.alpha[2]);
+                let p3 = pow(x, self.alpha[2]);
                 (int_pow(p3, n1), int_pow(p3, n2), p3)
             }
             None => (
-                x.powf(self.alpha[0]),
-                x.powf(self.alpha[1]),
-                x.powf(self.alpha[2]),
+                pow(x, self.alpha[0]),
+                pow(x, self.alpha[1]),
+                pow(x, self.alpha[2]),
             ),
         }
     }
 }
 
 impl Observer for Fteso {
-    #[inline]
-    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
-        let mut out = ObserverRates::default();
+    #[inline(always)]
+    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+        let mut out = RatesLanes::default();
         for i in 0..2 {
             let err = xhat.xhat1[i] - y[i];
             let s = sgn(err);
@@ -265,14 +393,14 @@ impl Observer for Fteso {
 
 /// `x^n` for a small positive `n` by repeated squaring, inlined (`powi`
 /// becomes a library call).
-#[inline]
-fn int_pow(x: f64, n: u32) -> f64 {
-    let (mut result, mut base, mut n) = (1.0, x, n);
+#[inline(always)]
+fn int_pow<const L: usize>(x: Lanes<L>, n: u32) -> Lanes<L> {
+    let (mut result, mut base, mut n) = (Lanes::splat(1.0), x, n);
     while n > 0 {
         if n & 1 == 1 {
-            result *= base;
+            result = result * base;
         }
-        base *= base;
+        base = base * base;
         n >>= 1;
     }
     result
@@ -333,12 +461,12 @@ impl AnyObserver {
 }
 
 impl Observer for AnyObserver {
-    #[inline]
-    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+    #[inline(always)]
+    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
         match self {
-            AnyObserver::Eso(o) => o.rates(xhat, y),
-            AnyObserver::FtesoRef29(o) => o.rates(xhat, y),
-            AnyObserver::Fteso(o) => o.rates(xhat, y),
+            AnyObserver::Eso(o) => o.rates_lanes(xhat, y),
+            AnyObserver::FtesoRef29(o) => o.rates_lanes(xhat, y),
+            AnyObserver::Fteso(o) => o.rates_lanes(xhat, y),
         }
     }
 }
@@ -450,7 +578,7 @@ mod tests {
     }
 
     #[test]
-    fn general_exponents_use_powf() {
+    fn general_exponents_take_each_power() {
         let p = ObserverParams {
             alpha1: 0.8,
             alpha2: 0.6,
@@ -459,11 +587,11 @@ mod tests {
         };
         let obs = Fteso::new(&p).unwrap();
         assert!(obs.multiples.is_none());
-        let (a, b, c) = obs.powers(0.5);
-        assert_eq!(
-            (a, b, c),
-            (0.5f64.powf(0.8), 0.5f64.powf(0.6), 0.5f64.powf(0.33))
-        );
+        let (a, b, c) = obs.powers(Lanes([0.5]));
+        for (got, a) in [(a, 0.8), (b, 0.6), (c, 0.33)] {
+            let want = 0.5f64.powf(a);
+            assert!((got.0[0] - want).abs() < 1e-15 * want, "{a}");
+        }
     }
 
     #[test]

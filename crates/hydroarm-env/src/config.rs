@@ -34,6 +34,82 @@ pub enum Autoreset {
     Disabled,
 }
 
+/// The vector instructions the batched kernel is compiled for. Every choice
+/// gives the same bits; they differ in speed only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InstructionSet {
+    /// The fastest this CPU supports.
+    #[default]
+    Auto,
+    /// The build target's baseline (SSE2 on x86-64).
+    Baseline,
+    /// AVX2 and FMA (x86-64).
+    Avx2,
+    /// AVX-512 F/DQ/VL (x86-64).
+    Avx512,
+}
+
+impl InstructionSet {
+    /// Every choice, `Auto` first.
+    pub const ALL: [InstructionSet; 4] = [
+        InstructionSet::Auto,
+        InstructionSet::Baseline,
+        InstructionSet::Avx2,
+        InstructionSet::Avx512,
+    ];
+
+    /// Its configuration name.
+    pub fn name(self) -> &'static str {
+        match self {
+            InstructionSet::Auto => "auto",
+            InstructionSet::Baseline => "baseline",
+            InstructionSet::Avx2 => "avx2",
+            InstructionSet::Avx512 => "avx512",
+        }
+    }
+
+    /// Whether this CPU can run it.
+    pub fn is_supported(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            match self {
+                InstructionSet::Auto | InstructionSet::Baseline => true,
+                InstructionSet::Avx2 => has!("avx2") && has!("fma"),
+                InstructionSet::Avx512 => {
+                    has!("avx512f")
+                        && has!("avx512dq")
+                        && has!("avx512vl")
+                        && has!("avx2")
+                        && has!("fma")
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            matches!(self, InstructionSet::Auto | InstructionSet::Baseline)
+        }
+    }
+
+    /// The concrete instruction set to run: `Auto` becomes the fastest
+    /// supported one; an unsupported explicit choice is an error.
+    pub fn resolve(self) -> Result<Self> {
+        match self {
+            InstructionSet::Auto => Ok([InstructionSet::Avx512, InstructionSet::Avx2]
+                .into_iter()
+                .find(|isa| isa.is_supported())
+                .unwrap_or(InstructionSet::Baseline)),
+            isa if isa.is_supported() => Ok(isa),
+            isa => Err(invalid(
+                "instruction_set",
+                isa.name(),
+                "is not supported by this CPU",
+            )),
+        }
+    }
+}
+
 /// A closed range `[lo, hi]` drawn uniformly once per episode.
 pub type Range = [f64; 2];
 
@@ -182,6 +258,9 @@ pub struct EnvConfig {
     pub autoreset: Autoreset,
     /// Threads stepping the batch: 0 uses rayon's global pool, 1 steps serially.
     pub num_threads: usize,
+    /// Vector instructions of the kernel (`auto`, `baseline`, `avx2`,
+    /// `avx512`); results are the same bits with each.
+    pub instruction_set: InstructionSet,
 }
 
 impl Default for EnvConfig {
@@ -210,6 +289,7 @@ impl Default for EnvConfig {
             max_error: 1.0,
             autoreset: Autoreset::NextStep,
             num_threads: 1,
+            instruction_set: InstructionSet::Auto,
         }
     }
 }

@@ -6,14 +6,14 @@
 //! reproduces it bit for bit.
 
 use hydroarm_control::{Baseline, BaselineConfig};
-use hydroarm_plant::{Plant, PlantParams, State};
+use hydroarm_plant::{Mask, Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, invalid, Result};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::tick::{
-    check_loop_fields, final_record, tick, Drive, Lane, LoopSettings, TickOutcome, TickRecord,
+    check_loop_fields, final_record, tick, Block, Drive, Lane, LoopSettings, TickRecord,
 };
 
 /// One closed-loop run.
@@ -238,20 +238,23 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     )?;
     let ticks = config.ticks();
     let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl);
-    let mut lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);
-    let drive = Drive::Baseline;
+    let model = *plant.model();
+    let lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);
+    let mut block = Block::<1>::gather(&[lane]);
+    let drive = Drive::baseline();
     for _ in 0..ticks {
-        let (record, outcome) = tick(
+        let record = tick(
             &settings,
             &baseline,
-            &plant,
-            &mut scenario,
-            &mut rng,
+            &model,
+            std::slice::from_mut(&mut scenario),
+            std::slice::from_mut(&mut rng),
             &drive,
-            &mut lane,
+            Mask::splat(true),
+            &mut block,
         );
-        traces.push(&record);
-        if outcome == TickOutcome::NonFinite {
+        traces.push(&record.lane(0));
+        if !record.finite.0[0] {
             return Ok(Evaluation {
                 traces: traces.finish(),
                 diverged: true,
@@ -261,10 +264,10 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     traces.push(&final_record(
         &settings,
         &baseline,
-        &plant,
+        &model,
         &mut scenario,
         &drive,
-        &lane,
+        &block,
     ));
     Ok(Evaluation {
         traces: traces.finish(),

@@ -18,8 +18,8 @@ pub mod tick;
 mod vec_env;
 
 pub use config::{
-    Autoreset, Control, EnvConfig, InitialState, ObservationConfig, Randomization, Range,
-    RewardConfig,
+    Autoreset, Control, EnvConfig, InitialState, InstructionSet, ObservationConfig, Randomization,
+    Range, RewardConfig,
 };
 pub use error::{EnvError, Result};
 pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};

@@ -1,6 +1,13 @@
 //! The one closed-loop control tick (MODEL.md §5), shared by [`crate::evaluate`]
 //! and [`crate::VecEnv`], so that both give the same bits.
 //!
+//! The tick steps a [`Block`] of `L` loops at once, one lane each, in the
+//! lane arithmetic of [`hydroarm_plant::lanes`]: [`crate::evaluate`] runs a
+//! block of one, the vector environment blocks of [`BLOCK`] lanes compiled for
+//! the best vector instructions the CPU has. A lane's result depends only on
+//! its own inputs, through the same IEEE operations on every path, so results
+//! are bit-identical whatever the batch size, thread count or instruction set.
+//!
 //! At tick `k` (time `t_k = k dt_ctrl`):
 //! 1. measure `y_k = θ(t_k)` (+ Gaussian sensor noise; drawn as the previous
 //!    tick ends, see [`Lane::y`]);
@@ -11,8 +18,8 @@
 //! 5. the plant over `[t_k, t_k + dt_ctrl)` by `n_sub` RK4 steps, `τ_k` and
 //!    `d_w(t_k)` held.
 
-use hydroarm_control::{Baseline, ObserverState};
-use hydroarm_plant::{Plant, State};
+use hydroarm_control::{Baseline, CommandLanes, ObserverLanes, ObserverState};
+use hydroarm_plant::{Lanes, Mask, Model, Pair, State, StateLanes};
 use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
@@ -61,14 +68,86 @@ pub fn measure(state: &State, settings: &LoopSettings, rng: &mut ScenarioRng) ->
 }
 
 /// Where the commanded torque `τw` comes from.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Drive {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DriveMode {
     /// The baseline's law (also residual mode with a zero residual).
     Baseline,
     /// The baseline's law plus a residual torque (N·m).
-    Residual(Vector2<f64>),
+    Residual,
     /// The given torque (N·m) instead of the law's.
-    Direct(Vector2<f64>),
+    Direct,
+}
+
+/// The drive of each lane of a block: a mode the block shares and each
+/// lane's residual or direct torque (N·m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive<const L: usize> {
+    /// How `τw` is formed.
+    pub mode: DriveMode,
+    /// The residual (residual mode) or the torque (direct mode) of each lane.
+    pub torque: Pair<L>,
+}
+
+impl<const L: usize> Drive<L> {
+    /// The baseline alone.
+    pub fn baseline() -> Self {
+        Self {
+            mode: DriveMode::Baseline,
+            torque: [Lanes::splat(0.0); 2],
+        }
+    }
+}
+
+/// Lanes of a block in the vector environment: 8 `f64`, one AVX-512 register.
+pub const BLOCK: usize = 8;
+
+/// The evolving state of `L` closed loops, one lane each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Block<const L: usize> {
+    /// True plant states.
+    pub state: StateLanes<L>,
+    /// Observer estimates.
+    pub xhat: ObserverLanes<L>,
+    /// Measurements for this tick.
+    pub y: Pair<L>,
+    /// Control ticks since each episode started.
+    pub tick: [u64; L],
+}
+
+impl<const L: usize> Default for Block<L> {
+    fn default() -> Self {
+        Self {
+            state: StateLanes::default(),
+            xhat: ObserverLanes::default(),
+            y: [Lanes::splat(0.0); 2],
+            tick: [0; L],
+        }
+    }
+}
+
+impl<const L: usize> Block<L> {
+    /// Packs `lanes` into the first lanes of a block (the rest stay at rest).
+    pub fn gather(lanes: &[Lane]) -> Self {
+        let mut b = Self::default();
+        for (l, lane) in lanes.iter().enumerate() {
+            b.state.set(l, &lane.state);
+            b.xhat.set(l, &lane.xhat);
+            b.y[0].0[l] = lane.y[0];
+            b.y[1].0[l] = lane.y[1];
+            b.tick[l] = lane.tick;
+        }
+        b
+    }
+
+    /// Lane `l`.
+    pub fn lane(&self, l: usize) -> Lane {
+        Lane {
+            state: self.state.get(l),
+            xhat: self.xhat.get(l),
+            tick: self.tick[l],
+            y: Vector2::new(self.y[0].0[l], self.y[1].0[l]),
+        }
+    }
 }
 
 /// Fixed settings of a closed loop.
@@ -167,126 +246,197 @@ impl TickRecord {
     }
 }
 
-/// Steps 1–4 of the tick: measure, observe, command, limit; returns the
-/// record, with `x3` not yet filled in, and the observer update done.
-#[inline]
-fn control(
+/// What a block's tick saw, lane by lane (see [`TickRecord`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockRecord<const L: usize> {
+    /// `t_k` (s).
+    pub t: Lanes<L>,
+    /// True states at `t_k`.
+    pub state: StateLanes<L>,
+    /// Measured angles.
+    pub y: Pair<L>,
+    /// `[θd, θ̇d, θ̈d]` at `t_k`.
+    pub reference: [Pair<L>; 3],
+    /// Observer estimates before their update.
+    pub xhat: ObserverLanes<L>,
+    /// True lumped disturbance `x3`.
+    pub x3: Pair<L>,
+    /// External disturbance `d_w(t_k)`.
+    pub d: Pair<L>,
+    /// The baseline law's `τw`.
+    pub tau_w_baseline: Pair<L>,
+    /// The commanded `τw`.
+    pub tau_w: Pair<L>,
+    /// The applied torque `τ`.
+    pub tau: Pair<L>,
+    /// Lanes whose plant and observer stayed finite.
+    pub finite: Mask<L>,
+}
+
+fn vector<const L: usize>(p: &Pair<L>, l: usize) -> Vector2<f64> {
+    Vector2::new(p[0].0[l], p[1].0[l])
+}
+
+impl<const L: usize> BlockRecord<L> {
+    /// Lane `l`'s record.
+    pub fn lane(&self, l: usize) -> TickRecord {
+        let v = |p: &Pair<L>| vector(p, l);
+        TickRecord {
+            t: self.t.0[l],
+            state: self.state.get(l),
+            y: v(&self.y),
+            reference: RefSample {
+                theta_d: v(&self.reference[0]),
+                theta_d_dot: v(&self.reference[1]),
+                theta_d_ddot: v(&self.reference[2]),
+            },
+            xhat: self.xhat.get(l),
+            x3: v(&self.x3),
+            d: v(&self.d),
+            tau_w_baseline: v(&self.tau_w_baseline),
+            tau_w: v(&self.tau_w),
+            tau: v(&self.tau),
+        }
+    }
+
+    /// Lane `l`'s metrics sample.
+    #[inline]
+    pub fn sample(&self, l: usize) -> Sample {
+        let s = &self.state;
+        let at = |p: &Pair<L>, j: usize| p[j].0[l];
+        let diff = |a: &Pair<L>, b: &Pair<L>| [at(a, 0) - at(b, 0), at(a, 1) - at(b, 1)];
+        Sample {
+            tracking: diff(&self.reference[0], &s.theta),
+            observer_angle: diff(&self.xhat.xhat1, &s.theta),
+            observer_velocity: diff(&self.xhat.xhat2, &s.theta_dot),
+            observer_disturbance: diff(&self.xhat.xhat3, &self.x3),
+            tau: [at(&self.tau, 0), at(&self.tau, 1)],
+            theta_dot: [at(&s.theta_dot, 0), at(&s.theta_dot, 1)],
+        }
+    }
+}
+
+/// Steps 1–3 of the tick for the lanes in `alive` (the others see zeros):
+/// sample the scenario, observer right-hand side, law, drive and limiter.
+#[inline(always)]
+fn control<const L: usize>(
     settings: &LoopSettings,
     baseline: &Baseline,
-    scenario: &mut Scenario,
-    drive: &Drive,
-    lane: &mut Lane,
-) -> TickRecord {
-    let t = lane.tick as f64 * settings.dt_ctrl;
-    let y = lane.y;
-    let reference = scenario.sample_reference(t);
-    let d = scenario.sample_disturbance(t);
-    let command = baseline.command(
-        &lane.xhat,
-        &y,
-        &reference.theta_d,
-        &reference.theta_d_dot,
-        &reference.theta_d_ddot,
-    );
-    let tau_w = match drive {
-        Drive::Baseline => command.tau_w,
-        Drive::Residual(r) => command.tau_w + r,
-        Drive::Direct(tau) => *tau,
+    scenarios: &mut [Scenario],
+    drive: &Drive<L>,
+    alive: Mask<L>,
+    block: &Block<L>,
+) -> (BlockRecord<L>, CommandLanes<L>) {
+    let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
+    let mut reference = [[Lanes::splat(0.0); 2]; 3];
+    let mut d = [Lanes::splat(0.0); 2];
+    for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+        if !alive.0[l] {
+            continue;
+        }
+        let r = scenario.sample_reference(t.0[l]);
+        let dl = scenario.sample_disturbance(t.0[l]);
+        for j in 0..2 {
+            reference[0][j].0[l] = r.theta_d[j];
+            reference[1][j].0[l] = r.theta_d_dot[j];
+            reference[2][j].0[l] = r.theta_d_ddot[j];
+            d[j].0[l] = dl[j];
+        }
+    }
+    let command = baseline.command_lanes(&block.xhat, &block.y, &reference);
+    let tau_w = match drive.mode {
+        DriveMode::Baseline => command.tau_w,
+        DriveMode::Residual => [
+            command.tau_w[0] + drive.torque[0],
+            command.tau_w[1] + drive.torque[1],
+        ],
+        DriveMode::Direct => drive.torque,
     };
-    let tau = baseline.limit(&tau_w, t);
-    let xhat = lane.xhat;
-    lane.xhat = baseline.observe(&xhat, &command, &tau, settings.dt_ctrl);
-    TickRecord {
+    let tau = baseline.limiter().apply_lanes(&tau_w, t);
+    let record = BlockRecord {
         t,
-        state: lane.state,
-        y,
+        state: block.state,
+        y: block.y,
         reference,
-        xhat,
-        x3: Vector2::zeros(),
+        xhat: block.xhat,
+        x3: [Lanes::splat(0.0); 2],
         d,
         tau_w_baseline: command.tau_w,
         tau_w,
         tau,
-    }
+        finite: Mask::splat(true),
+    };
+    (record, command)
 }
 
-/// One full control tick; advances `lane` by `dt_ctrl`.
+/// One full control tick of the lanes in `alive`; advances each of them by
+/// `dt_ctrl`. `scenarios[l]` and `rngs[l]` belong to lane `l`; lanes past
+/// their end must not be alive. Lanes not alive are left as they are.
 ///
-/// If the plant state stops being finite, the lane keeps its last finite
-/// state and the record says so through [`TickOutcome::NonFinite`].
-#[inline]
-pub fn tick(
+/// If a lane's plant or observer state stops being finite, the lane keeps
+/// its last finite state and its record says so through
+/// [`BlockRecord::finite`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn tick<const L: usize>(
     settings: &LoopSettings,
     baseline: &Baseline,
-    plant: &Plant,
-    scenario: &mut Scenario,
-    rng: &mut ScenarioRng,
-    drive: &Drive,
-    lane: &mut Lane,
-) -> (TickRecord, TickOutcome) {
-    let mut record = control(settings, baseline, scenario, drive, lane);
+    model: &Model<L>,
+    scenarios: &mut [Scenario],
+    rngs: &mut [ScenarioRng],
+    drive: &Drive<L>,
+    alive: Mask<L>,
+    block: &mut Block<L>,
+) -> BlockRecord<L> {
+    let (mut record, command) = control(settings, baseline, scenarios, drive, alive, block);
+    let tau = record.tau;
+    let xhat = baseline.observe_lanes(&block.xhat, &command, &tau, settings.dt_ctrl);
     let h = settings.dt_ctrl / settings.n_sub as f64;
-    let (mut next, x3) = step_plant(settings, plant, scenario, &lane.state, &record, 0, h);
-    for j in 1..settings.n_sub {
-        next = step_plant(settings, plant, scenario, &next, &record, j, h).0;
-    }
-    record.x3 = x3;
-    lane.tick += 1;
-    let finite = next.is_finite()
-        && lane
-            .xhat
-            .xhat1
-            .iter()
-            .chain(&lane.xhat.xhat2)
-            .chain(&lane.xhat.xhat3)
-            .all(|v| v.is_finite());
-    let outcome = if finite {
-        lane.state = next;
-        TickOutcome::Ok
-    } else {
-        lane.xhat = record.xhat;
-        TickOutcome::NonFinite
-    };
-    lane.y = measure(&lane.state, settings, rng);
-    (record, outcome)
-}
-
-/// RK4 substep `j` of a tick, of length `h`, with `τ_k` held and the
-/// disturbance held at `d_w(t_k)` or, if continuous, sampled at the stage
-/// times; returns the new state and the lumped disturbance at its start.
-#[inline]
-fn step_plant(
-    settings: &LoopSettings,
-    plant: &Plant,
-    scenario: &mut Scenario,
-    state: &State,
-    record: &TickRecord,
-    j: u32,
-    h: f64,
-) -> (State, Vector2<f64>) {
-    if settings.continuous_disturbance {
-        let t0 = record.t + j as f64 * h;
-        let start = if j == 0 {
-            record.d
+    let mut next = block.state;
+    for j in 0..settings.n_sub {
+        let u = |d: &Pair<L>| [tau[0] + d[0], tau[1] + d[1]];
+        let (stepped, x3) = if settings.continuous_disturbance {
+            let mut stages = [[Lanes::splat(0.0); 2]; 3];
+            for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+                if !alive.0[l] {
+                    continue;
+                }
+                let t0 = record.t.0[l] + j as f64 * h;
+                let start = if j == 0 {
+                    vector(&record.d, l)
+                } else {
+                    scenario.sample_disturbance(t0)
+                };
+                let mid = scenario.sample_disturbance(t0 + 0.5 * h);
+                let end = scenario.sample_disturbance(t0 + h);
+                for (stage, v) in stages.iter_mut().zip([start, mid, end]) {
+                    stage[0].0[l] = v[0];
+                    stage[1].0[l] = v[1];
+                }
+            }
+            model.rk4(&next, stages.map(|d| u(&d)), &stages[0], h)
         } else {
-            scenario.sample_disturbance(t0)
+            model.rk4(&next, [u(&record.d); 3], &record.d, h)
         };
-        let mid = scenario.sample_disturbance(t0 + 0.5 * h);
-        let end = scenario.sample_disturbance(t0 + h);
-        plant.rk4_step_continuous(state, &record.tau, &[start, mid, end], h)
-    } else {
-        plant.rk4_step_lumped(state, &record.tau, &record.d, h)
+        next = stepped;
+        if j == 0 {
+            record.x3 = x3;
+        }
     }
-}
-
-/// Whether a tick left the loop finite.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TickOutcome {
-    /// The state advanced.
-    Ok,
-    /// The plant or observer state would have become non-finite; the lane
-    /// kept its previous (finite) state.
-    NonFinite,
+    let finite = next.is_finite() & xhat.is_finite();
+    let commit = finite & alive;
+    block.state = StateLanes::select(commit, &next, &block.state);
+    block.xhat = ObserverLanes::select(commit, &xhat, &block.xhat);
+    record.finite = finite;
+    for l in 0..L {
+        if alive.0[l] {
+            block.tick[l] += 1;
+            let y = measure(&block.state.get(l), settings, &mut rngs[l]);
+            block.y[0].0[l] = y[0];
+            block.y[1].0[l] = y[1];
+        }
+    }
+    record
 }
 
 /// The record of a tick at which the loop only measures and commands (the
@@ -294,13 +444,19 @@ pub enum TickOutcome {
 pub fn final_record(
     settings: &LoopSettings,
     baseline: &Baseline,
-    plant: &Plant,
+    model: &Model<1>,
     scenario: &mut Scenario,
-    drive: &Drive,
-    lane: &Lane,
+    drive: &Drive<1>,
+    block: &Block<1>,
 ) -> TickRecord {
-    let mut scratch = *lane;
-    let mut record = control(settings, baseline, scenario, drive, &mut scratch);
-    record.x3 = plant.lumped_disturbance(&record.state, &record.d);
-    record
+    let (record, _) = control(
+        settings,
+        baseline,
+        std::slice::from_mut(scenario),
+        drive,
+        Mask::splat(true),
+        block,
+    );
+    let x3 = model.lumped_disturbance(&record.state, &record.d);
+    BlockRecord { x3, ..record }.lane(0)
 }

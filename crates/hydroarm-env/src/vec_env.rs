@@ -4,23 +4,29 @@
 //! array per part of the per-environment state (closed-loop lanes, true
 //! plants, scenarios, random streams, metric accumulators, …) and one flat
 //! output buffer per quantity. One kernel ([`crate::tick::tick`]) steps every
-//! environment whatever N is, so a single environment is a batch of one and
-//! results do not depend on the batch size or the thread count: environments
-//! never share a random stream, and each is stepped by the same code.
+//! environment whatever N is, in blocks of [`BLOCK`] environments whose
+//! loops run lane by lane in vector registers for an agent step
+//! (`frame_skip` ticks); the last block of a batch is padded. The kernel is
+//! compiled for AVX-512, AVX2 and baseline x86-64 (or the target's own
+//! instructions), and the fastest the CPU supports is chosen at run time.
+//! Every lane goes through the same IEEE operations on every path, so a
+//! single environment is a batch of one and results do not depend on the
+//! batch size, the thread count or the instruction set: environments never
+//! share a random stream, and each is stepped by the same code.
 //!
 //! The batch is split across threads (rayon) by splitting every array at the
-//! same boundaries.
+//! same block boundaries.
 
 use hydroarm_control::{Baseline, BaselineConfig};
-use hydroarm_plant::{Plant, PlantParams, State};
+use hydroarm_plant::{Lanes, Mask, Model, Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioRng};
 use nalgebra::Vector2;
 use rand::RngExt;
 
-use crate::config::{Autoreset, Control, EnvConfig, Range};
+use crate::config::{Autoreset, Control, EnvConfig, InstructionSet, Range};
 use crate::error::{EnvError, Result};
 use crate::metrics::{Metrics, MetricsAccumulator};
-use crate::tick::{tick, Drive, Lane, LoopSettings, TickOutcome};
+use crate::tick::{tick, Block, Drive, DriveMode, Lane, LoopSettings, BLOCK};
 
 /// Per-joint observation features, in order; each is two values (joint 1, joint 2).
 pub const OBSERVATION_FEATURES: [&str; 11] = [
@@ -148,6 +154,7 @@ struct Shared {
     episode_steps: u64,
     obs_dim: usize,
     phi: f64,
+    isa: InstructionSet,
 }
 
 /// The episode phase of one environment.
@@ -202,6 +209,8 @@ struct Slots<'a> {
     /// `(action, seed)` per environment: the action of a step, the seed of a reset.
     commands: &'a [Option<[f64; 2]>],
     seeds: &'a [Option<u64>],
+    /// Index in the batch of the first environment here.
+    offset: usize,
 }
 
 impl<'a> Slots<'a> {
@@ -216,8 +225,8 @@ impl<'a> Slots<'a> {
                 $(let $field = self.$field.split_at_mut(mid * $width);)*
                 $(let $shared = self.$shared.split_at(mid);)*
                 (
-                    Slots { $($field: $field.0,)* $($shared: $shared.0,)* },
-                    Slots { $($field: $field.1,)* $($shared: $shared.1,)* },
+                    Slots { $($field: $field.0,)* $($shared: $shared.0,)* offset: self.offset },
+                    Slots { $($field: $field.1,)* $($shared: $shared.1,)* offset: self.offset + mid },
                 )
             }};
         }
@@ -281,6 +290,7 @@ impl VecEnv {
             episode_steps: config.episode_steps(),
             phi: config.limiter.phi_max,
             obs_dim,
+            isa: config.instruction_set.resolve()?,
             scenario,
             baseline,
             config,
@@ -390,11 +400,12 @@ impl VecEnv {
             }
         }
         let selected: Vec<bool> = (0..n).map(|i| mask.is_none_or(|m| m[i])).collect();
-        self.run(out, |shared, slots, i| {
-            if selected[i] {
-                reset_one(shared, slots, i);
+        self.run(out, |shared, slots| {
+            for i in 0..slots.len() {
+                if selected[slots.offset + i] {
+                    reset_one(shared, slots, i);
+                }
             }
-            Ok(())
         })
     }
 
@@ -434,18 +445,15 @@ impl VecEnv {
             ]);
             self.seeds[i] = None;
         }
-        self.run(out, |shared, slots, i| {
-            step_one(shared, slots, i);
-            Ok(())
+        self.run(out, |shared, slots| {
+            for start in (0..slots.len()).step_by(BLOCK) {
+                step_block(shared, slots, start, BLOCK.min(slots.len() - start));
+            }
         })
     }
 
     /// Runs `f` on every environment, split across the pool's threads.
-    fn run(
-        &mut self,
-        out: Outputs<'_>,
-        f: impl Fn(&Shared, &mut Slots<'_>, usize) -> Result<()> + Sync,
-    ) -> Result<()> {
+    fn run(&mut self, out: Outputs<'_>, f: impl Fn(&Shared, &mut Slots<'_>) + Sync) -> Result<()> {
         let n = self.num_envs();
         let d = self.shared.obs_dim;
         let expect = |name: &str, len: usize, want: usize| {
@@ -489,45 +497,46 @@ impl VecEnv {
             render: out.render,
             commands: &self.commands,
             seeds: &self.seeds,
+            offset: 0,
         };
         let shared = &self.shared;
+        let grain = |threads: usize| n.div_ceil(BLOCK).div_ceil(4 * threads).max(1) * BLOCK;
         match &self.pool {
-            None => run_serial(shared, slots, &f),
             Some(pool) => {
-                let grain = n.div_ceil(4 * pool.current_num_threads()).max(1);
+                let grain = grain(pool.current_num_threads());
                 pool.install(|| run_split(shared, slots, grain, &f))
             }
+            // 0: rayon's global pool.
+            None if shared.config.num_threads == 0 => {
+                run_split(shared, slots, grain(rayon::current_num_threads()), &f)
+            }
+            None => {
+                let mut slots = slots;
+                f(shared, &mut slots)
+            }
         }
+        Ok(())
     }
 }
 
-fn run_serial(
-    shared: &Shared,
-    mut slots: Slots<'_>,
-    f: &(impl Fn(&Shared, &mut Slots<'_>, usize) -> Result<()> + Sync),
-) -> Result<()> {
-    for i in 0..slots.len() {
-        f(shared, &mut slots, i)?;
-    }
-    Ok(())
-}
-
+/// Runs `f` on halves of `slots` in parallel until they are at most `grain`
+/// environments; every split falls on a block boundary.
 fn run_split(
     shared: &Shared,
-    slots: Slots<'_>,
+    mut slots: Slots<'_>,
     grain: usize,
-    f: &(impl Fn(&Shared, &mut Slots<'_>, usize) -> Result<()> + Sync),
-) -> Result<()> {
+    f: &(impl Fn(&Shared, &mut Slots<'_>) + Sync),
+) {
     let n = slots.len();
     if n <= grain {
-        return run_serial(shared, slots, f);
+        return f(shared, &mut slots);
     }
-    let (left, right) = slots.split_at(n / 2, shared.obs_dim);
-    let (a, b) = rayon::join(
+    let mid = (n / 2).div_ceil(BLOCK) * BLOCK;
+    let (left, right) = slots.split_at(mid, shared.obs_dim);
+    rayon::join(
         || run_split(shared, left, grain, f),
         || run_split(shared, right, grain, f),
     );
-    a.and(b)
 }
 
 /// Draws from `[lo, hi]`, without touching the stream when the range is a point.
@@ -589,50 +598,201 @@ fn reset_one(shared: &Shared, s: &mut Slots<'_>, i: usize) {
     write_observation(shared, s, i, false);
 }
 
-/// One agent step of environment `i`: `frame_skip` control ticks with the action held.
-fn step_one(shared: &Shared, s: &mut Slots<'_>, i: usize) {
+/// What one agent step of an environment added up over its ticks.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepTotals {
+    abs_e: [f64; 2],
+    tau_sq: [f64; 2],
+    ticks: u32,
+    last_tau: [f64; 2],
+    divergence: Divergence,
+}
+
+/// One agent step of environments `start .. start + n` (`n ≤ BLOCK`) of
+/// `s`: `frame_skip` control ticks of the block with each action held.
+/// Environments whose episode ended only reset (NEXT_STEP autoreset).
+fn step_block(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
     let config = &shared.config;
-    s.has_final[i] = false;
-    if s.phase[i] == Phase::Ended {
-        // NEXT_STEP autoreset: this step only resets.
-        reset_one(shared, s, i);
+    let scale = match config.control {
+        Control::Direct => shared.phi,
+        Control::Residual => config.residual_scale,
+    };
+    let mut alive = Mask::<BLOCK>::splat(false);
+    let mut torque = [Lanes::<BLOCK>::splat(0.0); 2];
+    for l in 0..n {
+        let i = start + l;
+        s.has_final[i] = false;
+        if s.phase[i] == Phase::Ended {
+            reset_one(shared, s, i);
+            continue;
+        }
+        let a = s.commands[i].expect("every environment has an action");
+        for j in 0..2 {
+            torque[j].0[l] = a[j] * scale;
+        }
+        alive.0[l] = true;
+    }
+    if !alive.any() {
         return;
     }
-    let a = s.commands[i].expect("every environment has an action");
-    let drive = match config.control {
-        Control::Direct => Drive::Direct(Vector2::new(a[0], a[1]) * shared.phi),
-        Control::Residual => Drive::Residual(Vector2::new(a[0], a[1]) * config.residual_scale),
+    let drive = Drive {
+        mode: match config.control {
+            Control::Direct => DriveMode::Direct,
+            Control::Residual => DriveMode::Residual,
+        },
+        torque,
     };
-    let (mut abs_e, mut tau_sq, mut ticks) = ([0.0f64; 2], [0.0f64; 2], 0u32);
-    let mut divergence = Divergence::None;
-    for _ in 0..config.frame_skip {
-        let (record, outcome) = tick(
-            &shared.settings,
-            &shared.baseline,
-            &s.plants[i],
-            &mut s.scenarios[i],
-            &mut s.rngs[i],
-            &drive,
-            &mut s.lanes[i],
-        );
-        let sample = record.sample();
-        s.metrics[i].add(&sample, shared.settings.dt_ctrl);
-        ticks += 1;
-        for j in 0..2 {
-            abs_e[j] += sample.tracking[j].abs();
-            let u = sample.tau[j] / shared.phi;
-            tau_sq[j] += u * u;
-        }
-        s.last_tau[i] = sample.tau;
-        if outcome == TickOutcome::NonFinite {
-            divergence = Divergence::NonFinite;
-            break;
-        }
-        if sample.tracking.iter().any(|e| e.abs() > config.max_error) {
-            divergence = Divergence::MaxError;
-            break;
+    let range = start..start + n;
+    let mut block = Block::<BLOCK>::gather(&s.lanes[range.clone()]);
+    let model = Model::<BLOCK>::gather(&s.plants[range.clone()]);
+    let mut totals = [StepTotals::default(); BLOCK];
+    let frames = Frames {
+        shared,
+        model: &model,
+        drive: &drive,
+    };
+    frames.run(
+        &mut s.scenarios[range.clone()],
+        &mut s.rngs[range.clone()],
+        &mut s.metrics[range],
+        alive,
+        &mut block,
+        &mut totals,
+    );
+    for l in 0..n {
+        if alive.0[l] {
+            s.lanes[start + l] = block.lane(l);
+            finish_step(shared, s, start + l, &totals[l]);
         }
     }
+}
+
+/// The ticks of one agent step of a block: the hot loop, compiled once per
+/// instruction set.
+struct Frames<'a> {
+    shared: &'a Shared,
+    model: &'a Model<BLOCK>,
+    drive: &'a Drive<BLOCK>,
+}
+
+impl Frames<'_> {
+    /// Runs the ticks with the fastest instruction set allowed.
+    fn run(
+        &self,
+        scenarios: &mut [Scenario],
+        rngs: &mut [ScenarioRng],
+        metrics: &mut [MetricsAccumulator],
+        alive: Mask<BLOCK>,
+        block: &mut Block<BLOCK>,
+        totals: &mut [StepTotals; BLOCK],
+    ) {
+        match self.shared.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `InstructionSet::resolve` checked that the CPU has these features.
+            InstructionSet::Avx512 => unsafe {
+                self.run_avx512(scenarios, rngs, metrics, alive, block, totals)
+            },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            InstructionSet::Avx2 => unsafe {
+                self.run_avx2(scenarios, rngs, metrics, alive, block, totals)
+            },
+            _ => self.run_generic(scenarios, rngs, metrics, alive, block, totals),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+    fn run_avx512(
+        &self,
+        scenarios: &mut [Scenario],
+        rngs: &mut [ScenarioRng],
+        metrics: &mut [MetricsAccumulator],
+        alive: Mask<BLOCK>,
+        block: &mut Block<BLOCK>,
+        totals: &mut [StepTotals; BLOCK],
+    ) {
+        self.run_generic(scenarios, rngs, metrics, alive, block, totals)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn run_avx2(
+        &self,
+        scenarios: &mut [Scenario],
+        rngs: &mut [ScenarioRng],
+        metrics: &mut [MetricsAccumulator],
+        alive: Mask<BLOCK>,
+        block: &mut Block<BLOCK>,
+        totals: &mut [StepTotals; BLOCK],
+    ) {
+        self.run_generic(scenarios, rngs, metrics, alive, block, totals)
+    }
+
+    #[inline(always)]
+    fn run_generic(
+        &self,
+        scenarios: &mut [Scenario],
+        rngs: &mut [ScenarioRng],
+        metrics: &mut [MetricsAccumulator],
+        mut alive: Mask<BLOCK>,
+        block: &mut Block<BLOCK>,
+        totals: &mut [StepTotals; BLOCK],
+    ) {
+        let shared = self.shared;
+        let (dt, max_error) = (shared.settings.dt_ctrl, shared.config.max_error);
+        for _ in 0..shared.config.frame_skip {
+            if !alive.any() {
+                break;
+            }
+            let record = tick(
+                &shared.settings,
+                &shared.baseline,
+                self.model,
+                scenarios,
+                rngs,
+                self.drive,
+                alive,
+                block,
+            );
+            for (l, (acc, total)) in metrics.iter_mut().zip(totals.iter_mut()).enumerate() {
+                if !alive.0[l] {
+                    continue;
+                }
+                let sample = record.sample(l);
+                acc.add(&sample, dt);
+                total.ticks += 1;
+                for j in 0..2 {
+                    total.abs_e[j] += sample.tracking[j].abs();
+                    let u = sample.tau[j] / shared.phi;
+                    total.tau_sq[j] += u * u;
+                }
+                total.last_tau = sample.tau;
+                if !record.finite.0[l] {
+                    total.divergence = Divergence::NonFinite;
+                    alive.0[l] = false;
+                } else if sample.tracking.iter().any(|e| e.abs() > max_error) {
+                    total.divergence = Divergence::MaxError;
+                    alive.0[l] = false;
+                }
+            }
+        }
+    }
+}
+
+/// Rewards, flags, observation and episode end of environment `i` after
+/// the ticks of its agent step.
+fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: &StepTotals) {
+    let config = &shared.config;
+    let a = s.commands[i].expect("every environment has an action");
+    let StepTotals {
+        abs_e,
+        tau_sq,
+        ticks,
+        last_tau,
+        divergence,
+    } = *totals;
+    s.last_tau[i] = last_tau;
     s.steps[i] += 1;
     let n = ticks as f64;
     let tracking = (abs_e[0] + abs_e[1]) / n;

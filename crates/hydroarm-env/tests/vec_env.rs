@@ -2,7 +2,8 @@
 //! parity with `evaluate`, autoreset, bad input, divergence.
 
 use hydroarm_env::{
-    evaluate, Autoreset, Buffers, Control, Divergence, EnvConfig, EvaluateConfig, VecEnv,
+    evaluate, Autoreset, Buffers, Control, Divergence, EnvConfig, EvaluateConfig, InstructionSet,
+    Randomization, VecEnv,
 };
 use hydroarm_scenario::DisturbanceConfig;
 
@@ -30,28 +31,114 @@ fn short(control: Control) -> EnvConfig {
     }
 }
 
+/// Randomised plants and sensor noise: every lane of a block differs.
+fn varied(control: Control) -> EnvConfig {
+    EnvConfig {
+        sensor_noise: 1e-4,
+        randomize: Randomization {
+            cd: Some([0.8, 1.6]),
+            m2: Some([1.5, 2.5]),
+            payload_mass: Some([0.0, 0.5]),
+            ..Default::default()
+        },
+        ..short(control)
+    }
+}
+
 #[test]
 fn thread_count_does_not_change_a_bit() {
+    // 37 environments: four full blocks of 8 and a padded one, split unevenly.
     for control in [Control::Direct, Control::Residual] {
-        let serial = rollout(
-            &EnvConfig {
-                num_threads: 1,
-                ..short(control)
+        let run = |num_threads| {
+            rollout(
+                &EnvConfig {
+                    num_threads,
+                    ..varied(control)
+                },
+                37,
+                25,
+                3,
+            )
+        };
+        let serial = run(1);
+        assert_eq!(serial, run(2));
+        assert_eq!(serial, run(0));
+    }
+}
+
+#[test]
+fn every_instruction_set_gives_the_same_bits() {
+    let supported: Vec<InstructionSet> = InstructionSet::ALL
+        .into_iter()
+        .filter(|isa| isa.is_supported())
+        .collect();
+    assert!(supported.contains(&InstructionSet::Baseline));
+    for control in [Control::Direct, Control::Residual] {
+        let run = |instruction_set| {
+            rollout(
+                &EnvConfig {
+                    instruction_set,
+                    ..varied(control)
+                },
+                11,
+                25,
+                5,
+            )
+        };
+        let reference = run(InstructionSet::Baseline);
+        for &isa in &supported {
+            assert_eq!(reference, run(isa), "{isa:?}");
+        }
+    }
+    for isa in InstructionSet::ALL {
+        let built = VecEnv::new(
+            EnvConfig {
+                instruction_set: isa,
+                ..EnvConfig::default()
             },
-            8,
-            25,
-            3,
+            1,
         );
-        let threaded = rollout(
-            &EnvConfig {
-                num_threads: 2,
-                ..short(control)
-            },
-            8,
-            25,
-            3,
-        );
-        assert_eq!(serial, threaded);
+        if isa.is_supported() {
+            assert!(built.is_ok());
+        } else {
+            let err = built.unwrap_err().to_string();
+            assert!(
+                err.contains("instruction_set") && err.contains(isa.name()),
+                "{err}"
+            );
+        }
+    }
+}
+
+#[test]
+fn masked_reset_picks_the_same_environments_on_every_thread() {
+    let run = |num_threads| {
+        let config = EnvConfig {
+            num_threads,
+            ..varied(Control::Residual)
+        };
+        let n = 40;
+        let mut env = VecEnv::new(config, n).unwrap();
+        let mut buf = Buffers::for_env(&env);
+        env.reset(Some(1), None, None, buf.outputs()).unwrap();
+        env.step(&vec![0.1; 2 * n], buf.outputs()).unwrap();
+        let mask: Vec<bool> = (0..n).map(|i| i % 3 == 0).collect();
+        env.reset(Some(9), None, Some(&mask), buf.outputs())
+            .unwrap();
+        (0..n).map(|i| env.state(i)).collect::<Vec<_>>()
+    };
+    let serial = run(1);
+    assert_eq!(serial, run(2));
+    // The unselected environments kept their stepped state.
+    let fresh = {
+        let mut env = VecEnv::new(varied(Control::Residual), 40).unwrap();
+        let mut buf = Buffers::for_env(&env);
+        env.reset(Some(1), None, None, buf.outputs()).unwrap();
+        env.step(&[0.1; 80], buf.outputs()).unwrap();
+        (0..40).map(|i| env.state(i)).collect::<Vec<_>>()
+    };
+    for i in 0..40 {
+        assert_eq!(serial[i] == fresh[i], i % 3 != 0, "environment {i}");
     }
 }
 

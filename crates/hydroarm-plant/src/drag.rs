@@ -9,43 +9,62 @@
 //! `w = −s*` and `w = L − s*`, which is exact and free of cancellation because
 //! `s*` lies inside the link.
 
+use crate::lanes::Lanes;
+
 /// `1/3`, multiplied rather than divided by (a division is ~4× a multiplication).
 const THIRD: f64 = 1.0 / 3.0;
 
-/// `(I_0, I_1)` with `I_k = ∫₀ᴸ s^k |a + b s| (a + b s) ds`.
+/// `(I_0, I_1)` with `I_k = ∫₀ˡ s^k |a + b s| (a + b s) ds`, for one link.
 #[inline]
 pub fn signed_square_moments(a: f64, b: f64, l: f64) -> (f64, f64) {
+    let (i0, i1) = signed_square_moments_lanes(Lanes([a]), Lanes([b]), Lanes([l]));
+    (i0.0[0], i1.0[0])
+}
+
+/// [`signed_square_moments`] of `L` links, branch-free: both
+/// forms are computed and each lane selects its own.
+#[inline(always)]
+pub fn signed_square_moments_lanes<const L: usize>(
+    a: Lanes<L>,
+    b: Lanes<L>,
+    l: Lanes<L>,
+) -> (Lanes<L>, Lanes<L>) {
+    let zero = Lanes::splat(0.0);
+    let end = a + b * l;
     // Root of v inside the link (strictly): split there.
-    let crosses = (a > 0.0 && a + b * l < 0.0) || (a < 0.0 && a + b * l > 0.0);
-    if crosses {
-        let root = -a / b;
-        let w0 = -root;
-        let w1 = l - root;
-        // ∫ |w| w dw = |w| w² / 3 ; ∫ w |w| w dw = |w| w³ / 4.
-        let g2 = |w: f64| w.abs() * w * w * THIRD;
-        let g3 = |w: f64| w.abs() * w * w * w * 0.25;
-        let scale = b.abs() * b;
-        let i0 = scale * (g2(w1) - g2(w0));
-        // s = root + w
-        let i1 = scale * (root * (g2(w1) - g2(w0)) + (g3(w1) - g3(w0)));
-        (i0, i1)
-    } else {
-        // Constant sign: take it from the mean velocity (a, a + bL same sign or zero).
-        let mid = a + 0.5 * b * l;
-        let sign = if mid > 0.0 {
-            1.0
-        } else if mid < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
-        let l2 = l * l;
-        let l3 = l2 * l;
-        let l4 = l3 * l;
-        let i0 = a * a * l + a * b * l2 + b * b * l3 * THIRD;
-        let i1 = a * a * l2 * 0.5 + 2.0 * a * b * l3 * THIRD + b * b * l4 * 0.25;
-        (sign * i0, sign * i1)
-    }
+    let crosses = (a.gt(zero) & end.lt(zero)) | (a.lt(zero) & end.gt(zero));
+    let (cross0, cross1) = split_moments(a, crosses.select(b, Lanes::splat(1.0)), l);
+    // Constant sign: take it from the mean velocity (a, a + bL same sign or zero).
+    let mid = a + 0.5 * b * l;
+    let sign = mid.gt(zero).select(
+        Lanes::splat(1.0),
+        mid.lt(zero).select(Lanes::splat(-1.0), zero),
+    );
+    let l2 = l * l;
+    let l3 = l2 * l;
+    let l4 = l3 * l;
+    let i0 = a * a * l + a * b * l2 + b * b * l3 * THIRD;
+    let i1 = a * a * l2 * 0.5 + 2.0 * a * b * l3 * THIRD + b * b * l4 * 0.25;
+    (
+        crosses.select(cross0, sign * i0),
+        crosses.select(cross1, sign * i1),
+    )
+}
+
+/// The moments where `v = b (s − s*)` changes sign at `s* = −a/b ∈ (0, l)`.
+#[inline(always)]
+fn split_moments<const L: usize>(a: Lanes<L>, b: Lanes<L>, l: Lanes<L>) -> (Lanes<L>, Lanes<L>) {
+    let root = -a / b;
+    let w0 = -root;
+    let w1 = l - root;
+    // ∫ |w| w dw = |w| w² / 3 ; ∫ w |w| w dw = |w| w³ / 4.
+    let g2 = |w: Lanes<L>| w.abs() * w * w * THIRD;
+    let g3 = |w: Lanes<L>| w.abs() * w * w * w * 0.25;
+    let scale = b.abs() * b;
+    let i0 = scale * (g2(w1) - g2(w0));
+    // s = root + w
+    let i1 = scale * (root * (g2(w1) - g2(w0)) + (g3(w1) - g3(w0)));
+    (i0, i1)
 }
 
 #[cfg(test)]

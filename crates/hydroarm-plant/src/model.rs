@@ -12,8 +12,9 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-use crate::drag::signed_square_moments;
+use crate::drag::signed_square_moments_lanes;
 use crate::error::Result;
+use crate::lanes::{Lanes, Mask, Pair};
 use crate::params::{AddedMass, PlantParams};
 use crate::trig::Trig;
 
@@ -51,28 +52,342 @@ impl State {
     }
 }
 
+/// `L` states, one lane each: the batched form of [`State`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StateLanes<const L: usize> {
+    /// Joint angles `θ` (rad).
+    pub theta: Pair<L>,
+    /// Joint rates `θ̇` (rad/s).
+    pub theta_dot: Pair<L>,
+}
+
+impl<const L: usize> StateLanes<L> {
+    /// Lane `l` is `f(l)`.
+    #[inline]
+    pub fn from_fn(mut f: impl FnMut(usize) -> State) -> Self {
+        let mut out = Self::default();
+        for l in 0..L {
+            out.set(l, &f(l));
+        }
+        out
+    }
+
+    /// Lane `l`.
+    #[inline]
+    pub fn get(&self, l: usize) -> State {
+        State {
+            theta: Vector2::new(self.theta[0].0[l], self.theta[1].0[l]),
+            theta_dot: Vector2::new(self.theta_dot[0].0[l], self.theta_dot[1].0[l]),
+        }
+    }
+
+    /// Sets lane `l`.
+    #[inline]
+    pub fn set(&mut self, l: usize, s: &State) {
+        for j in 0..2 {
+            self.theta[j].0[l] = s.theta[j];
+            self.theta_dot[j].0[l] = s.theta_dot[j];
+        }
+    }
+
+    /// Whether each lane's state is finite.
+    #[inline(always)]
+    pub fn is_finite(&self) -> Mask<L> {
+        self.theta[0].is_finite()
+            & self.theta[1].is_finite()
+            & self.theta_dot[0].is_finite()
+            & self.theta_dot[1].is_finite()
+    }
+
+    /// Lanes of `self` where `mask` is set, of `other` elsewhere.
+    #[inline(always)]
+    pub fn select(mask: Mask<L>, a: &Self, b: &Self) -> Self {
+        let pick = |x: &Pair<L>, y: &Pair<L>| [mask.select(x[0], y[0]), mask.select(x[1], y[1])];
+        Self {
+            theta: pick(&a.theta, &b.theta),
+            theta_dot: pick(&a.theta_dot, &b.theta_dot),
+        }
+    }
+}
+
+/// A symmetric 2×2 matrix per lane (`Mw`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sym<const L: usize> {
+    /// Entry (1, 1).
+    pub m11: Lanes<L>,
+    /// Entries (1, 2) and (2, 1).
+    pub m12: Lanes<L>,
+    /// Entry (2, 2).
+    pub m22: Lanes<L>,
+}
+
+impl<const L: usize> Sym<L> {
+    /// Solves `M x = r` by the closed-form inverse.
+    #[inline(always)]
+    pub fn solve(&self, r: &Pair<L>) -> Pair<L> {
+        let inv_det = 1.0 / (self.m11 * self.m22 - self.m12 * self.m12);
+        [
+            (self.m22 * r[0] - self.m12 * r[1]) * inv_det,
+            (self.m11 * r[1] - self.m12 * r[0]) * inv_det,
+        ]
+    }
+
+    /// `M v`.
+    #[inline(always)]
+    pub fn mul(&self, v: &Pair<L>) -> Pair<L> {
+        [
+            self.m11 * v[0] + self.m12 * v[1],
+            self.m12 * v[0] + self.m22 * v[1],
+        ]
+    }
+
+    /// Lane `l` as a matrix.
+    pub fn matrix(&self, l: usize) -> Matrix2<f64> {
+        let (a, b, c) = (self.m11.0[l], self.m12.0[l], self.m22.0[l]);
+        Matrix2::new(a, b, b, c)
+    }
+}
+
+#[inline(always)]
+fn add<const L: usize>(a: Pair<L>, b: Pair<L>) -> Pair<L> {
+    [a[0] + b[0], a[1] + b[1]]
+}
+
+#[inline(always)]
+fn sub<const L: usize>(a: Pair<L>, b: Pair<L>) -> Pair<L> {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+#[inline(always)]
+fn scale<const L: usize>(a: Pair<L>, k: f64) -> Pair<L> {
+    [a[0] * k, a[1] * k]
+}
+
+/// The model of `L` arms, one lane each, sharing the added-mass form: the
+/// constant parts of every term, precomputed. [`Plant`] is one lane of it;
+/// [`Model::gather`] packs several plants into a batch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Model<const L: usize> {
+    added_mass: AddedMass,
+    // Mw11 = w11 + w11c c2 + w11cc c2², Mw12 = w12 + w12c c2, Mw22 = w22.
+    w11: Lanes<L>,
+    w11c: Lanes<L>,
+    w11cc: Lanes<L>,
+    w12: Lanes<L>,
+    w12c: Lanes<L>,
+    w22: Lanes<L>,
+    // h = −hc sin θ2 (rigid Coriolis coefficient, payload included).
+    hc: Lanes<L>,
+    // Added-mass strip coefficient of link 2, ca2 = Cm ρ π D2² / 4 (0 if off).
+    ca2: Lanes<L>,
+    // Drag: link 1 term kd1 |θ̇1| θ̇1, link 2 prefactor kd2 = ½ ρ Cd D2.
+    kd1: Lanes<L>,
+    kd2: Lanes<L>,
+    // Gravity: G1 = g1 cos θ1 + g12 cos(θ1+θ2), G2 = g12 cos(θ1+θ2).
+    g1: Lanes<L>,
+    g12: Lanes<L>,
+    l1: Lanes<L>,
+    l2: Lanes<L>,
+}
+
+impl<const L: usize> Model<L> {
+    /// The plants `plants[l]` in lane `l`; lanes past the end repeat the first
+    /// plant (padding whose results are not used).
+    ///
+    /// # Panics
+    /// If `plants` is empty or longer than `L`, or its plants differ in their
+    /// added-mass form.
+    pub fn gather(plants: &[Plant]) -> Self {
+        assert!(!plants.is_empty() && plants.len() <= L, "1 to {L} plants");
+        let first = &plants[0].model;
+        let kind = first.added_mass;
+        assert!(
+            plants.iter().all(|p| p.model.added_mass == kind),
+            "plants of one batch share their added-mass form"
+        );
+        let lane = |l: usize| &plants.get(l).unwrap_or(&plants[0]).model;
+        macro_rules! pack {
+            ($($field:ident),*) => {
+                Self {
+                    added_mass: kind,
+                    $($field: Lanes::from_fn(|l| lane(l).$field.0[0]),)*
+                }
+            };
+        }
+        pack!(w11, w11c, w11cc, w12, w12c, w22, hc, ca2, kd1, kd2, g1, g12, l1, l2)
+    }
+
+    /// `Mw(θ) = M + Mm`, which depends on `θ2` only, from `cos θ2`.
+    #[inline(always)]
+    pub fn mass_matrix(&self, c2: Lanes<L>) -> Sym<L> {
+        Sym {
+            m11: self.w11 + (self.w11c + self.w11cc * c2) * c2,
+            m12: self.w12 + self.w12c * c2,
+            m22: self.w22,
+        }
+    }
+
+    /// Rigid-body Coriolis and centripetal torque `C(θ, θ̇) θ̇` (eq. 1).
+    #[inline(always)]
+    pub fn coriolis(&self, trig: &Trig<L>, w: &Pair<L>) -> Pair<L> {
+        let h = -self.hc * trig.s2;
+        let [w1, w2] = *w;
+        [h * w2 * (2.0 * w1 + w2), -h * w1 * w1]
+    }
+
+    /// Velocity-dependent part `cm(θ, θ̇)` of the added-mass torque (eqs. 10–15).
+    ///
+    /// With the paper's acceleration `a = d v_n/dt` of each strip this is
+    /// `−ca2 L1 s2 θ̇1 θ̇2 [L1 c2 L2 + L2²/2, L2²/2]`; the Lagrangian form
+    /// (from the fluid kinetic energy `½ ∫ ca v_n² ds`) adds a power-free
+    /// gyroscopic torque (see `docs/model.md`).
+    #[inline(always)]
+    pub fn added_mass_velocity(&self, trig: &Trig<L>, w: &Pair<L>) -> Pair<L> {
+        let (l1, l2) = (self.l1, self.l2);
+        let [w1, w2] = *w;
+        let a = l1 * trig.c2;
+        let k = self.ca2 * l1 * trig.s2;
+        let half_l2_sq = 0.5 * l2 * l2;
+        match self.added_mass {
+            AddedMass::Paper => {
+                let q = -k * w1 * w2;
+                [q * (a * l2 + half_l2_sq), q * half_l2_sq]
+            }
+            AddedMass::Lagrangian => [
+                -k * w2 * ((2.0 * a * l2 + 2.0 * half_l2_sq) * w1 + half_l2_sq * w2),
+                k * (a * l2 + half_l2_sq) * w1 * w1,
+            ],
+            AddedMass::None => [Lanes::splat(0.0); 2],
+        }
+    }
+
+    /// Morison drag torque `τd(θ, θ̇)` (eqs. 3–9), integrals in closed form.
+    #[inline(always)]
+    pub fn drag(&self, trig: &Trig<L>, w: &Pair<L>) -> Pair<L> {
+        let [w1, w2] = *w;
+        let arm = self.l1 * trig.c2;
+        let (i0, i1) = signed_square_moments_lanes(w1 * arm, w1 + w2, self.l2);
+        [
+            self.kd1 * w1.abs() * w1 + self.kd2 * (arm * i0 + i1),
+            self.kd2 * i1,
+        ]
+    }
+
+    /// Equivalent gravity `G(θ)`: weight minus buoyancy, plus the payload's weight (eq. 16).
+    #[inline(always)]
+    pub fn gravity(&self, trig: &Trig<L>) -> Pair<L> {
+        let g2 = self.g12 * trig.c12;
+        [self.g1 * trig.c1 + g2, g2]
+    }
+
+    /// `C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ)`.
+    #[inline(always)]
+    pub fn bias(&self, trig: &Trig<L>, w: &Pair<L>) -> Pair<L> {
+        add(
+            add(
+                add(self.coriolis(trig, w), self.added_mass_velocity(trig, w)),
+                self.drag(trig, w),
+            ),
+            self.gravity(trig),
+        )
+    }
+
+    /// `θ̈ = Mw⁻¹ (u − bias)` given the trigonometry and `u = τ + d`.
+    #[inline(always)]
+    pub fn acceleration(&self, trig: &Trig<L>, w: &Pair<L>, u: &Pair<L>) -> Pair<L> {
+        let r = sub(*u, self.bias(trig, w));
+        self.mass_matrix(trig.c2).solve(&r)
+    }
+
+    /// The lumped disturbance the observers estimate,
+    /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (MODEL.md §3).
+    #[inline(always)]
+    pub fn lumped_disturbance(&self, state: &StateLanes<L>, d: &Pair<L>) -> Pair<L> {
+        let trig = Trig::new(state.theta[0], state.theta[1]);
+        self.acceleration(&trig, &state.theta_dot, d)
+    }
+
+    /// One classical RK4 step of length `dt` with the input `u = τ + d` at the
+    /// stage times `t, t + dt/2, t + dt`; also returns the lumped disturbance
+    /// `Mw⁻¹ (d_start − bias)` at the start of the step, from the first stage.
+    #[inline(always)]
+    pub fn rk4(
+        &self,
+        state: &StateLanes<L>,
+        u: [Pair<L>; 3],
+        d_start: &Pair<L>,
+        dt: f64,
+    ) -> (StateLanes<L>, Pair<L>) {
+        let [u_start, u_mid, u_end] = u;
+        let half = 0.5 * dt;
+        let v1 = state.theta_dot;
+        let t1 = Trig::new(state.theta[0], state.theta[1]);
+        let bias1 = self.bias(&t1, &v1);
+        let mw1 = self.mass_matrix(t1.c2);
+        let a1 = mw1.solve(&sub(u_start, bias1));
+
+        let v2 = add(v1, scale(a1, half));
+        let t2 = t1.advanced(v1[0] * half, v1[1] * half);
+        let a2 = self.acceleration(&t2, &v2, &u_mid);
+
+        let v3 = add(v1, scale(a2, half));
+        let t3 = t1.advanced(v2[0] * half, v2[1] * half);
+        let a3 = self.acceleration(&t3, &v3, &u_mid);
+
+        let v4 = add(v1, scale(a3, dt));
+        let t4 = t1.advanced(v3[0] * dt, v3[1] * dt);
+        let a4 = self.acceleration(&t4, &v4, &u_end);
+
+        let sixth = dt / 6.0;
+        let combine = |k1: Pair<L>, k2: Pair<L>, k3: Pair<L>, k4: Pair<L>| {
+            scale(add(add(k1, scale(add(k2, k3), 2.0)), k4), sixth)
+        };
+        let next = StateLanes {
+            theta: add(state.theta, combine(v1, v2, v3, v4)),
+            theta_dot: add(state.theta_dot, combine(a1, a2, a3, a4)),
+        };
+        (next, mw1.solve(&sub(*d_start, bias1)))
+    }
+}
+
+impl Model<1> {
+    /// `Mw` of this one plant at `M` values of `cos θ2` (a nominal model seen
+    /// by a batch of controllers).
+    #[inline(always)]
+    pub fn mass_matrix_lanes<const M: usize>(&self, c2: Lanes<M>) -> Sym<M> {
+        let w = |x: Lanes<1>| x.0[0];
+        Sym {
+            m11: w(self.w11) + (w(self.w11c) + w(self.w11cc) * c2) * c2,
+            m12: w(self.w12) + w(self.w12c) * c2,
+            m22: Lanes::splat(w(self.w22)),
+        }
+    }
+}
+
 /// The arm with its parameters validated and the constant parts of every term
 /// precomputed. Cheap to copy; all methods are allocation-free.
+///
+/// The scalar methods here are one lane of [`Model`], the batched model the
+/// control tick runs on, so both give the same bits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plant {
     params: PlantParams,
-    // Mw11 = w11 + w11c c2 + w11cc c2², Mw12 = w12 + w12c c2, Mw22 = w22.
-    w11: f64,
-    w11c: f64,
-    w11cc: f64,
-    w12: f64,
-    w12c: f64,
-    w22: f64,
-    // h = −hc sin θ2 (rigid Coriolis coefficient, payload included).
-    hc: f64,
-    // Added-mass strip coefficient of link 2, ca2 = Cm ρ π D2² / 4 (0 if off).
-    ca2: f64,
-    // Drag: link 1 term kd1 |θ̇1| θ̇1, link 2 prefactor kd2 = ½ ρ Cd D2.
-    kd1: f64,
-    kd2: f64,
-    // Gravity: G1 = g1 cos θ1 + g12 cos(θ1+θ2), G2 = g12 cos(θ1+θ2).
-    g1: f64,
-    g12: f64,
+    model: Model<1>,
+}
+
+fn lanes(v: &Vector2<f64>) -> Pair<1> {
+    [Lanes([v[0]]), Lanes([v[1]])]
+}
+
+fn vector(p: Pair<1>) -> Vector2<f64> {
+    Vector2::new(p[0].0[0], p[1].0[0])
+}
+
+fn state_lanes(s: &State) -> StateLanes<1> {
+    StateLanes {
+        theta: lanes(&s.theta),
+        theta_dot: lanes(&s.theta_dot),
+    }
 }
 
 impl Plant {
@@ -101,20 +416,26 @@ impl Plant {
         let l2_sq = l2 * l2;
         let l2_cu = l2_sq * l2;
         let kappa = 1.0 - p.rho / p.rho_m;
+        let one = |x: f64| Lanes([x]);
         Ok(Self {
             params,
-            w11: m11 + ca1 * l1 * l1 * l1 / 3.0 + ca2 * l2_cu / 3.0,
-            w11c: 2.0 * hc + ca2 * l2_sq * l1,
-            w11cc: ca2 * l2 * l1 * l1,
-            w12: m22 + ca2 * l2_cu / 3.0,
-            w12c: hc + ca2 * l1 * l2_sq / 2.0,
-            w22: m22 + ca2 * l2_cu / 3.0,
-            hc,
-            ca2,
-            kd1: 0.5 * p.rho * p.cd * p.d1 * l1.powi(4) / 4.0,
-            kd2: 0.5 * p.rho * p.cd * p.d2,
-            g1: kappa * p.g * (p.m1 * lc1 + p.m2 * l1) + mp * p.g * l1,
-            g12: kappa * p.g * p.m2 * lc2 + mp * p.g * l2,
+            model: Model {
+                added_mass: p.added_mass,
+                w11: one(m11 + ca1 * l1 * l1 * l1 / 3.0 + ca2 * l2_cu / 3.0),
+                w11c: one(2.0 * hc + ca2 * l2_sq * l1),
+                w11cc: one(ca2 * l2 * l1 * l1),
+                w12: one(m22 + ca2 * l2_cu / 3.0),
+                w12c: one(hc + ca2 * l1 * l2_sq / 2.0),
+                w22: one(m22 + ca2 * l2_cu / 3.0),
+                hc: one(hc),
+                ca2: one(ca2),
+                kd1: one(0.5 * p.rho * p.cd * p.d1 * l1.powi(4) / 4.0),
+                kd2: one(0.5 * p.rho * p.cd * p.d2),
+                g1: one(kappa * p.g * (p.m1 * lc1 + p.m2 * l1) + mp * p.g * l1),
+                g12: one(kappa * p.g * p.m2 * lc2 + mp * p.g * l2),
+                l1: one(l1),
+                l2: one(l2),
+            },
         })
     }
 
@@ -123,119 +444,81 @@ impl Plant {
         &self.params
     }
 
+    /// The plant as a batch of one.
+    pub fn model(&self) -> &Model<1> {
+        &self.model
+    }
+
     /// `Mw(θ) = M + Mm`, which depends on `θ2` only, from `cos θ2`.
     #[inline]
     pub fn mass_matrix_cos(&self, c2: f64) -> Matrix2<f64> {
-        let m11 = self.w11 + (self.w11c + self.w11cc * c2) * c2;
-        let m12 = self.w12 + self.w12c * c2;
-        Matrix2::new(m11, m12, m12, self.w22)
+        self.model.mass_matrix(Lanes([c2])).matrix(0)
     }
 
     /// The total inertia matrix `Mw(θ) = M + Mm` (eq. 18).
     pub fn mass_matrix(&self, theta: &Vector2<f64>) -> Matrix2<f64> {
-        self.mass_matrix_cos(theta[1].cos())
+        self.mass_matrix_cos(Trig::of(theta[0], theta[1]).c2.0[0])
     }
 
     /// Rigid-body Coriolis and centripetal torque `C(θ, θ̇) θ̇` (eq. 1).
-    #[inline]
-    pub fn coriolis_torque(&self, trig: &Trig, theta_dot: &Vector2<f64>) -> Vector2<f64> {
-        let h = -self.hc * trig.s2;
-        let (w1, w2) = (theta_dot[0], theta_dot[1]);
-        Vector2::new(h * w2 * (2.0 * w1 + w2), -h * w1 * w1)
+    pub fn coriolis_torque(&self, trig: &Trig<1>, theta_dot: &Vector2<f64>) -> Vector2<f64> {
+        vector(self.model.coriolis(trig, &lanes(theta_dot)))
     }
 
     /// Velocity-dependent part `cm(θ, θ̇)` of the added-mass torque (eqs. 10–15).
-    #[inline]
     pub fn added_mass_velocity_torque(
         &self,
-        trig: &Trig,
+        trig: &Trig<1>,
         theta_dot: &Vector2<f64>,
     ) -> Vector2<f64> {
-        let (l1, l2) = (self.params.l1, self.params.l2);
-        let (w1, w2) = (theta_dot[0], theta_dot[1]);
-        let a = l1 * trig.c2;
-        let k = self.ca2 * l1 * trig.s2;
-        let half_l2_sq = 0.5 * l2 * l2;
-        match self.params.added_mass {
-            AddedMass::Paper => {
-                let q = -k * w1 * w2;
-                Vector2::new(q * (a * l2 + half_l2_sq), q * half_l2_sq)
-            }
-            AddedMass::Lagrangian => Vector2::new(
-                -k * w2 * ((2.0 * a * l2 + 2.0 * half_l2_sq) * w1 + half_l2_sq * w2),
-                k * (a * l2 + half_l2_sq) * w1 * w1,
-            ),
-            AddedMass::None => Vector2::zeros(),
-        }
+        vector(self.model.added_mass_velocity(trig, &lanes(theta_dot)))
     }
 
     /// Morison drag torque `τd(θ, θ̇)` (eqs. 3–9), integrals in closed form.
-    #[inline]
-    pub fn drag_torque(&self, trig: &Trig, theta_dot: &Vector2<f64>) -> Vector2<f64> {
-        let (w1, w2) = (theta_dot[0], theta_dot[1]);
-        let a = w1 * self.params.l1 * trig.c2;
-        let (i0, i1) = signed_square_moments(a, w1 + w2, self.params.l2);
-        let arm = self.params.l1 * trig.c2;
-        Vector2::new(
-            self.kd1 * w1.abs() * w1 + self.kd2 * (arm * i0 + i1),
-            self.kd2 * i1,
-        )
+    pub fn drag_torque(&self, trig: &Trig<1>, theta_dot: &Vector2<f64>) -> Vector2<f64> {
+        vector(self.model.drag(trig, &lanes(theta_dot)))
     }
 
     /// Equivalent gravity `G(θ)`: weight minus buoyancy, plus the payload's weight (eq. 16).
-    #[inline]
-    pub fn gravity_torque(&self, trig: &Trig) -> Vector2<f64> {
-        let g2 = self.g12 * trig.c12;
-        Vector2::new(self.g1 * trig.c1 + g2, g2)
-    }
-
-    #[inline]
-    fn bias_torque_trig(&self, trig: &Trig, theta_dot: &Vector2<f64>) -> Vector2<f64> {
-        self.coriolis_torque(trig, theta_dot)
-            + self.added_mass_velocity_torque(trig, theta_dot)
-            + self.drag_torque(trig, theta_dot)
-            + self.gravity_torque(trig)
+    pub fn gravity_torque(&self, trig: &Trig<1>) -> Vector2<f64> {
+        vector(self.model.gravity(trig))
     }
 
     /// Everything on the left of the equation of motion but `Mw θ̈`:
     /// `C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ)`.
     pub fn bias_torque(&self, theta: &Vector2<f64>, theta_dot: &Vector2<f64>) -> Vector2<f64> {
-        self.bias_torque_trig(&Trig::new(theta[0], theta[1]), theta_dot)
-    }
-
-    /// `θ̈ = Mw⁻¹ (τ + d − bias)` given the trigonometry and `u = τ + d`.
-    #[inline]
-    fn acceleration(
-        &self,
-        trig: &Trig,
-        theta_dot: &Vector2<f64>,
-        u: &Vector2<f64>,
-    ) -> Vector2<f64> {
-        let r = u - self.bias_torque_trig(trig, theta_dot);
-        solve_symmetric(&self.mass_matrix_cos(trig.c2), &r)
+        vector(
+            self.model
+                .bias(&Trig::of(theta[0], theta[1]), &lanes(theta_dot)),
+        )
     }
 
     /// The lumped disturbance the observers estimate,
     /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (MODEL.md §3).
     pub fn lumped_disturbance(&self, state: &State, d: &Vector2<f64>) -> Vector2<f64> {
-        let trig = Trig::new(state.theta[0], state.theta[1]);
-        self.acceleration(&trig, &state.theta_dot, d)
+        vector(
+            self.model
+                .lumped_disturbance(&state_lanes(state), &lanes(d)),
+        )
     }
 
     /// `ẋ = [θ̇, Mw⁻¹(τ + d − C θ̇ − cm − τd − G)]`.
     pub fn derivative(&self, state: &State, tau: &Vector2<f64>, d: &Vector2<f64>) -> State {
-        let trig = Trig::new(state.theta[0], state.theta[1]);
+        let trig = Trig::of(state.theta[0], state.theta[1]);
         State {
             theta: state.theta_dot,
-            theta_dot: self.acceleration(&trig, &state.theta_dot, &(tau + d)),
+            theta_dot: vector(self.model.acceleration(
+                &trig,
+                &lanes(&state.theta_dot),
+                &lanes(&(tau + d)),
+            )),
         }
     }
 
     /// One classical RK4 step of length `dt`, torque and disturbance held.
     #[inline]
     pub fn rk4_step(&self, state: &State, tau: &Vector2<f64>, d: &Vector2<f64>, dt: f64) -> State {
-        let u = tau + d;
-        self.rk4(state, [u; 3], dt).0
+        self.rk4_step_lumped(state, tau, d, dt).0
     }
 
     /// [`Plant::rk4_step`], also returning the lumped disturbance
@@ -249,9 +532,7 @@ impl Plant {
         d: &Vector2<f64>,
         dt: f64,
     ) -> (State, Vector2<f64>) {
-        let u = tau + d;
-        let (next, bias, mass_matrix) = self.rk4(state, [u; 3], dt);
-        (next, solve_symmetric(&mass_matrix, &(d - bias)))
+        self.rk4_step_continuous(state, tau, &[*d; 3], dt)
     }
 
     /// One RK4 step with the torque held and a continuous disturbance
@@ -265,57 +546,21 @@ impl Plant {
         d: &[Vector2<f64>; 3],
         dt: f64,
     ) -> (State, Vector2<f64>) {
-        let (next, bias, mass_matrix) = self.rk4(state, [tau + d[0], tau + d[1], tau + d[2]], dt);
-        (next, solve_symmetric(&mass_matrix, &(d[0] - bias)))
-    }
-
-    /// RK4 with the input `u = τ + d` at the stage times `t, t + dt/2, t + dt`;
-    /// also returns the first stage's bias torque and `Mw`.
-    #[inline]
-    fn rk4(
-        &self,
-        state: &State,
-        u: [Vector2<f64>; 3],
-        dt: f64,
-    ) -> (State, Vector2<f64>, Matrix2<f64>) {
-        let [u_start, u_mid, u_end] = u;
-        let half = 0.5 * dt;
-        let v1 = state.theta_dot;
-        let t1 = Trig::new(state.theta[0], state.theta[1]);
-        let bias1 = self.bias_torque_trig(&t1, &v1);
-        let mw1 = self.mass_matrix_cos(t1.c2);
-        let a1 = solve_symmetric(&mw1, &(u_start - bias1));
-
-        let v2 = v1 + a1 * half;
-        let t2 = t1.advanced(half * v1[0], half * v1[1]);
-        let a2 = self.acceleration(&t2, &v2, &u_mid);
-
-        let v3 = v1 + a2 * half;
-        let t3 = t1.advanced(half * v2[0], half * v2[1]);
-        let a3 = self.acceleration(&t3, &v3, &u_mid);
-
-        let v4 = v1 + a3 * dt;
-        let t4 = t1.advanced(dt * v3[0], dt * v3[1]);
-        let a4 = self.acceleration(&t4, &v4, &u_end);
-
-        let sixth = dt / 6.0;
-        let next = State {
-            theta: state.theta + (v1 + (v2 + v3) * 2.0 + v4) * sixth,
-            theta_dot: state.theta_dot + (a1 + (a2 + a3) * 2.0 + a4) * sixth,
-        };
-        (next, bias1, mw1)
+        let u = d.map(|di| lanes(&(tau + di)));
+        let (next, x3) = self.model.rk4(&state_lanes(state), u, &lanes(&d[0]), dt);
+        (next.get(0), vector(x3))
     }
 }
 
 /// Solves `M x = r` for a symmetric 2×2 `M` by the closed-form inverse.
 #[inline]
 pub fn solve_symmetric(m: &Matrix2<f64>, r: &Vector2<f64>) -> Vector2<f64> {
-    let (m11, m12, m22) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
-    let inv_det = 1.0 / (m11 * m22 - m12 * m12);
-    Vector2::new(
-        (m22 * r[0] - m12 * r[1]) * inv_det,
-        (m11 * r[1] - m12 * r[0]) * inv_det,
-    )
+    let sym = Sym {
+        m11: Lanes([m[(0, 0)]]),
+        m12: Lanes([m[(0, 1)]]),
+        m22: Lanes([m[(1, 1)]]),
+    };
+    vector(sym.solve(&lanes(r)))
 }
 
 #[cfg(test)]
@@ -353,7 +598,7 @@ mod tests {
     #[test]
     fn paper_and_lagrangian_velocity_terms_differ_by_a_power_free_torque() {
         let theta_dot = Vector2::new(1.3, -0.7);
-        let trig = Trig::new(0.2, 0.9);
+        let trig = Trig::of(0.2, 0.9);
         let mk = |am| {
             Plant::new(PlantParams {
                 added_mass: am,
@@ -429,5 +674,60 @@ mod tests {
         let s = State::from_array([0.3, -0.2, 1.0, 2.0]);
         let out = plant.rk4_step(&s, &Vector2::new(1.0, 2.0), &Vector2::zeros(), 0.0);
         assert_eq!(out, s);
+    }
+}
+
+#[cfg(test)]
+mod batch_tests {
+    use super::*;
+
+    #[test]
+    fn a_lane_of_a_batch_steps_like_its_own_plant() {
+        // Five different plants in a block of 8 (three padding lanes), states
+        // whose stage increments take every form of `Trig::advanced` and
+        // whose link-2 velocity changes sign inside the link or not.
+        for added_mass in [AddedMass::Paper, AddedMass::Lagrangian, AddedMass::None] {
+            let plants: Vec<Plant> = (0..5)
+                .map(|k| {
+                    Plant::new(PlantParams {
+                        cd: 0.8 + 0.2 * k as f64,
+                        m2: 1.5 + 0.3 * k as f64,
+                        payload_mass: 0.1 * k as f64,
+                        added_mass,
+                        ..Default::default()
+                    })
+                    .unwrap()
+                })
+                .collect();
+            let model = Model::<8>::gather(&plants);
+            let states: Vec<State> = (0..5)
+                .map(|k| {
+                    let w = [0.3, -4.0, 12.0, 0.0, -30.0][k];
+                    State::from_array([
+                        0.4 * k as f64 - 1.0,
+                        2.0 - 0.7 * k as f64,
+                        w,
+                        -0.6 * w + 1.0,
+                    ])
+                })
+                .collect();
+            let batch = StateLanes::<8>::from_fn(|l| states[l.min(4)]);
+            let tau = [
+                Lanes::from_fn(|l| l as f64 - 3.0),
+                Lanes::from_fn(|l| 2.0 - l as f64),
+            ];
+            let d = [Lanes::splat(0.4), Lanes::splat(-0.3)];
+            for dt in [1e-4, 1e-2] {
+                let u = [tau[0] + d[0], tau[1] + d[1]];
+                let (next, x3) = model.rk4(&batch, [u; 3], &d, dt);
+                for l in 0..5 {
+                    let tl = Vector2::new(tau[0].0[l], tau[1].0[l]);
+                    let (want, want_x3) =
+                        plants[l].rk4_step_lumped(&states[l], &tl, &Vector2::new(0.4, -0.3), dt);
+                    assert_eq!(next.get(l), want, "{added_mass:?} lane {l} dt {dt}");
+                    assert_eq!([x3[0].0[l], x3[1].0[l]], [want_x3[0], want_x3[1]]);
+                }
+            }
+        }
     }
 }

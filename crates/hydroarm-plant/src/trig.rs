@@ -5,73 +5,73 @@
 //! model at four nearby configurations; [`Trig::advanced`] reaches the later
 //! stages from the first by the angle-sum identities and a short Taylor
 //! polynomial of the (small) stage increment, so a step costs two `sin_cos`
-//! calls instead of eight.
+//! evaluations instead of eight.
 
-/// Sines and cosines of one configuration `θ = [θ1, θ2]`.
+use crate::fast::{self, COS_TAYLOR, SIN_TAYLOR};
+use crate::lanes::Lanes;
+
+/// Sines and cosines of `L` configurations `θ = [θ1, θ2]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Trig {
+pub struct Trig<const L: usize> {
     /// `cos θ1`
-    pub c1: f64,
+    pub c1: Lanes<L>,
     /// `sin θ1`
-    pub s1: f64,
+    pub s1: Lanes<L>,
     /// `cos θ2`
-    pub c2: f64,
+    pub c2: Lanes<L>,
     /// `sin θ2`
-    pub s2: f64,
+    pub s2: Lanes<L>,
     /// `cos(θ1 + θ2)`
-    pub c12: f64,
+    pub c12: Lanes<L>,
     /// `sin(θ1 + θ2)`
-    pub s12: f64,
+    pub s12: Lanes<L>,
 }
 
-/// Increments below this use the Taylor polynomial; its truncation error there
-/// is below 1e-17 relative.
+/// Increments up to this use the Taylor polynomial to `δ^11`; its truncation
+/// error there is below 1e-17 relative. Larger ones take a full `sin_cos`.
 const SMALL_ANGLE: f64 = 0.125;
 
-/// Below this, the short polynomials suffice (truncation error below 1e-20 relative).
+/// Increments up to this (the usual case: `|θ̇| dt` at `dt = 1e-4` s) need only
+/// the polynomial to `δ^6`, whose truncation error is below 1e-18 relative.
 const TINY_ANGLE: f64 = 2e-3;
 
-/// `(cos δ, sin δ)`, by a Taylor polynomial for small `|δ|`, by libm otherwise.
-/// A control tick's stage increments `dt θ̇` are mostly below [`TINY_ANGLE`].
-#[inline]
-fn cos_sin_increment(delta: f64) -> (f64, f64) {
-    // Taylor coefficients as constants: multiplications, no divisions.
-    const S3: f64 = -1.0 / 6.0;
-    const S5: f64 = 1.0 / 120.0;
-    const S7: f64 = -1.0 / 5040.0;
-    const S9: f64 = 1.0 / 362_880.0;
-    const S11: f64 = -1.0 / 39_916_800.0;
-    const C2: f64 = -1.0 / 2.0;
-    const C4: f64 = 1.0 / 24.0;
-    const C6: f64 = -1.0 / 720.0;
-    const C8: f64 = 1.0 / 40_320.0;
-    const C10: f64 = -1.0 / 3_628_800.0;
+/// `(cos δ, sin δ)` of a stage increment. Each lane takes the polynomial its
+/// own `|δ|` calls for; the longer forms are computed only when a lane needs them.
+#[inline(always)]
+fn cos_sin_increment<const L: usize>(delta: Lanes<L>) -> (Lanes<L>, Lanes<L>) {
     let x2 = delta * delta;
-    if delta.abs() <= TINY_ANGLE {
-        let sin = delta * (1.0 + x2 * (S3 + x2 * S5));
-        let cos = 1.0 + x2 * (C2 + x2 * (C4 + x2 * C6));
-        (cos, sin)
-    } else if delta.abs() <= SMALL_ANGLE {
-        let sin = delta * (1.0 + x2 * (S3 + x2 * (S5 + x2 * (S7 + x2 * (S9 + x2 * S11)))));
-        let cos = 1.0 + x2 * (C2 + x2 * (C4 + x2 * (C6 + x2 * (C8 + x2 * C10))));
-        (cos, sin)
-    } else {
-        let (s, c) = delta.sin_cos();
-        (c, s)
+    let sin_tiny = delta * (1.0 + x2 * (SIN_TAYLOR[1] + x2 * SIN_TAYLOR[2]));
+    let cos_tiny = 1.0 + x2 * (COS_TAYLOR[1] + x2 * (COS_TAYLOR[2] + x2 * COS_TAYLOR[3]));
+    let largest = delta.max_abs();
+    if largest <= TINY_ANGLE {
+        return (cos_tiny, sin_tiny);
     }
+    let magnitude = delta.abs();
+    let tiny = magnitude.le(Lanes::splat(TINY_ANGLE));
+    let small_sin: [f64; 6] = std::array::from_fn(|k| SIN_TAYLOR[k]);
+    let small_cos: [f64; 6] = std::array::from_fn(|k| COS_TAYLOR[k]);
+    let mut sin = tiny.select(sin_tiny, delta * fast::horner(x2, &small_sin));
+    let mut cos = tiny.select(cos_tiny, fast::horner(x2, &small_cos));
+    if largest > SMALL_ANGLE || largest.is_nan() {
+        let small = magnitude.le(Lanes::splat(SMALL_ANGLE));
+        let (s, c) = fast::sin_cos(delta);
+        sin = small.select(sin, s);
+        cos = small.select(cos, c);
+    }
+    (cos, sin)
 }
 
-impl Trig {
+impl<const L: usize> Trig<L> {
     /// Trigonometry of `[θ1, θ2]`.
-    #[inline]
-    pub fn new(theta1: f64, theta2: f64) -> Self {
-        let (s1, c1) = theta1.sin_cos();
-        let (s2, c2) = theta2.sin_cos();
+    #[inline(always)]
+    pub fn new(theta1: Lanes<L>, theta2: Lanes<L>) -> Self {
+        let (s1, c1) = fast::sin_cos(theta1);
+        let (s2, c2) = fast::sin_cos(theta2);
         Self::from_parts(c1, s1, c2, s2)
     }
 
-    #[inline]
-    fn from_parts(c1: f64, s1: f64, c2: f64, s2: f64) -> Self {
+    #[inline(always)]
+    fn from_parts(c1: Lanes<L>, s1: Lanes<L>, c2: Lanes<L>, s2: Lanes<L>) -> Self {
         Self {
             c1,
             s1,
@@ -83,8 +83,8 @@ impl Trig {
     }
 
     /// Trigonometry of `[θ1 + δ1, θ2 + δ2]`, by the angle-sum identities.
-    #[inline]
-    pub fn advanced(&self, delta1: f64, delta2: f64) -> Self {
+    #[inline(always)]
+    pub fn advanced(&self, delta1: Lanes<L>, delta2: Lanes<L>) -> Self {
         let (cd1, sd1) = cos_sin_increment(delta1);
         let (cd2, sd2) = cos_sin_increment(delta2);
         Self::from_parts(
@@ -96,13 +96,24 @@ impl Trig {
     }
 }
 
+impl Trig<1> {
+    /// Trigonometry of one configuration.
+    pub fn of(theta1: f64, theta2: f64) -> Self {
+        Self::new(Lanes([theta1]), Lanes([theta2]))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn values(t: &Trig<1>) -> [f64; 6] {
+        [t.c1, t.s1, t.c2, t.s2, t.c12, t.s12].map(|v| v.0[0])
+    }
+
     #[test]
     fn advanced_matches_direct_evaluation() {
-        let base = Trig::new(0.7, -2.1);
+        let base = Trig::of(0.7, -2.1);
         for &(d1, d2) in &[
             (1e-4, -3e-4),
             (0.1, -0.12),
@@ -110,25 +121,38 @@ mod tests {
             (-0.125, 0.125),
             (0.0, 0.0),
         ] {
-            let a = base.advanced(d1, d2);
-            let b = Trig::new(0.7 + d1, -2.1 + d2);
-            for (x, y) in [
-                (a.c1, b.c1),
-                (a.s1, b.s1),
-                (a.c2, b.c2),
-                (a.s2, b.s2),
-                (a.c12, b.c12),
-                (a.s12, b.s12),
-            ] {
+            let a = values(&base.advanced(Lanes([d1]), Lanes([d2])));
+            let b = [
+                (0.7 + d1).cos(),
+                (0.7 + d1).sin(),
+                (-2.1 + d2).cos(),
+                (-2.1 + d2).sin(),
+                (0.7 + d1 - 2.1 + d2).cos(),
+                (0.7 + d1 - 2.1 + d2).sin(),
+            ];
+            for (x, y) in a.iter().zip(&b) {
                 assert!((x - y).abs() < 1e-15, "{d1} {d2}: {x} vs {y}");
             }
         }
     }
 
     #[test]
+    fn each_lane_takes_its_own_increment_form() {
+        // A lane's value does not depend on what its neighbours need.
+        let deltas = [1e-4, 0.05, 0.9, -1e-3];
+        let base = Trig::new(Lanes([0.7; 4]), Lanes([-2.1; 4]));
+        let batch = base.advanced(Lanes(deltas), Lanes(deltas.map(|d| -d)));
+        for (l, &d) in deltas.iter().enumerate() {
+            let one = Trig::of(0.7, -2.1).advanced(Lanes([d]), Lanes([-d]));
+            assert_eq!(batch.c12.0[l].to_bits(), one.c12.0[0].to_bits(), "{d}");
+            assert_eq!(batch.s1.0[l].to_bits(), one.s1.0[0].to_bits(), "{d}");
+        }
+    }
+
+    #[test]
     fn angle_sum_values_are_consistent() {
-        let t = Trig::new(1.1, 0.4);
-        assert!((t.c12 - 1.5f64.cos()).abs() < 1e-15);
-        assert!((t.s12 - 1.5f64.sin()).abs() < 1e-15);
+        let t = values(&Trig::of(1.1, 0.4));
+        assert!((t[4] - 1.5f64.cos()).abs() < 1e-15);
+        assert!((t[5] - 1.5f64.sin()).abs() < 1e-15);
     }
 }

@@ -109,7 +109,7 @@ proptest! {
         let weightless = plant(params, AddedMass::None, 0.0);
         let c = weightless.bias_torque(&theta, &Vector2::from(qd));
         assert_torque_close(&c, c_el, velocity_scale(&m_el, qd), "C θ̇")?;
-        let c_direct = weightless.coriolis_torque(&Trig::new(q[0], q[1]), &Vector2::from(qd));
+        let c_direct = weightless.coriolis_torque(&Trig::of(q[0], q[1]), &Vector2::from(qd));
         assert_torque_close(&c_direct, c_el, velocity_scale(&m_el, qd), "coriolis_torque")?;
 
         // G: the bias at rest, and the whole bias.
@@ -131,7 +131,7 @@ proptest! {
         qd in rates_strategy(),
     ) {
         let theta = Vector2::from(q);
-        let trig = Trig::new(q[0], q[1]);
+        let trig = Trig::of(q[0], q[1]);
         let lagrangian = plant(params, AddedMass::Lagrangian, 0.0);
 
         // Mw = M + Mm = Hessian of T + T_f in θ̇.
@@ -173,7 +173,7 @@ fn paper_and_lagrangian_velocity_terms_really_differ() {
     let (q, qd) = ([0.4, 1.1], [2.0, 1.0]);
     let (_, c_fluid) = euler_lagrange(&Fluid(&params), q, qd);
     let paper = Plant::new(params).unwrap();
-    let cm = paper.added_mass_velocity_torque(&Trig::new(q[0], q[1]), &Vector2::from(qd));
+    let cm = paper.added_mass_velocity_torque(&Trig::of(q[0], q[1]), &Vector2::from(qd));
     let diff = cm - Vector2::from(c_fluid);
     assert!(diff.norm() > 0.1 * cm.norm(), "{cm} vs {c_fluid:?}");
     // Power-free means perpendicular to θ̇ in joint space.

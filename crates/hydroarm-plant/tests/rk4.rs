@@ -6,7 +6,7 @@
 mod common;
 
 use common::{angles_strategy, params_strategy, rates_strategy, seeded, ADDED_MASS};
-use hydroarm_plant::{AddedMass, Plant, PlantParams, State, Trig, Vector2};
+use hydroarm_plant::{AddedMass, Lanes, Plant, PlantParams, State, Trig, Vector2};
 use proptest::prelude::*;
 
 fn axpy(x: &State, h: f64, k: &State) -> State {
@@ -71,15 +71,15 @@ proptest! {
     #[test]
     fn advanced_trig_equals_direct_evaluation(
         q in angles_strategy(),
-        // Each branch of the increment: tiny, Taylor, and beyond (libm).
+        // Each form of the increment: tiny, Taylor, and beyond (full sin_cos).
         delta in [increment(), increment()],
     ) {
         // The stage trigonometry, from the step's first one by angle sums,
         // to a few ulp (the rounding of θ + δ alone is up to 4.4e-16 here).
-        let got = Trig::new(q[0], q[1]).advanced(delta[0], delta[1]);
+        let got = Trig::of(q[0], q[1]).advanced(Lanes([delta[0]]), Lanes([delta[1]]));
         let (t1, t2) = (q[0] + delta[0], q[1] + delta[1]);
         let want = [t1.cos(), t1.sin(), t2.cos(), t2.sin(), (t1 + t2).cos(), (t1 + t2).sin()];
-        let got = [got.c1, got.s1, got.c2, got.s2, got.c12, got.s12];
+        let got = [got.c1, got.s1, got.c2, got.s2, got.c12, got.s12].map(|v| v.0[0]);
         for (g, w) in got.iter().zip(want) {
             prop_assert!((g - w).abs() <= 2e-15, "{:?} + {:?}: {:?} vs {:?}", q, delta, got, want);
         }

@@ -123,7 +123,7 @@ fn added_mass_by_quadrature(
 
 fn check_drag(p: &PlantParams, q: [f64; 2], qd: [f64; 2]) -> Result<(), TestCaseError> {
     let plant = Plant::new(*p).unwrap();
-    let got = plant.drag_torque(&Trig::new(q[0], q[1]), &Vector2::from(qd));
+    let got = plant.drag_torque(&Trig::of(q[0], q[1]), &Vector2::from(qd));
     let (want, scale) = drag_by_quadrature(p, q, qd);
     for j in 0..2 {
         prop_assert!(
@@ -191,7 +191,7 @@ proptest! {
         let rigid = Plant::new(PlantParams { added_mass: AddedMass::None, ..params }).unwrap();
         let theta = Vector2::from(q);
         let mm = paper.mass_matrix(&theta) - rigid.mass_matrix(&theta);
-        let cm = paper.added_mass_velocity_torque(&Trig::new(q[0], q[1]), &Vector2::from(qd));
+        let cm = paper.added_mass_velocity_torque(&Trig::of(q[0], q[1]), &Vector2::from(qd));
         let got = mm * Vector2::from(qdd) + cm;
         let (want, scale) = added_mass_by_quadrature(&params, q, qd, qdd);
         // Mm is only reachable as Mw(paper) − Mw(none): where the added mass
@@ -207,7 +207,7 @@ proptest! {
             );
         }
         // With no added mass the term is absent.
-        let none = rigid.added_mass_velocity_torque(&Trig::new(q[0], q[1]), &Vector2::from(qd));
+        let none = rigid.added_mass_velocity_torque(&Trig::of(q[0], q[1]), &Vector2::from(qd));
         prop_assert_eq!(none, Vector2::zeros());
     }
 }
@@ -246,7 +246,7 @@ fn drag_opposes_the_motion() {
         ([0.0, 3.0], [0.0, 1e-3]),
     ] {
         let qd = Vector2::from(qd);
-        let tau = plant.drag_torque(&Trig::new(q[0], q[1]), &qd);
+        let tau = plant.drag_torque(&Trig::of(q[0], q[1]), &qd);
         assert!(qd.dot(&tau) > 0.0, "{q:?} {qd}: {tau}");
     }
 }

@@ -87,6 +87,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     reward: Mapping[str, Any]
     max_error: float
     num_threads: int
+    instruction_set: Literal["auto", "baseline", "avx2", "avx512"]
 
 
 class VectorEnvConfigKwargs(EnvConfigKwargs, total=False):
@@ -392,7 +393,10 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``initial_state`` (``relative_to_reference``, ``theta``, ``theta_dot``).
     * ``observation`` (scales, ``privileged``), ``reward`` (``e_scale``,
       ``w_u``, ``w_da``), ``max_error`` (rad).
-    * ``num_threads``: threads stepping the batch (1).
+    * ``num_threads``: threads stepping the batch (1; 0 for rayon's global pool).
+    * ``instruction_set``: vector instructions of the kernel (``"auto"``, the
+      fastest the CPU has; ``"baseline"``, ``"avx2"``, ``"avx512"``). Every
+      choice gives the same bits; an unsupported one raises ``ConfigError``.
 
     ``autoreset`` applies to vector environments only and is rejected here.
 
