@@ -6,33 +6,60 @@
 //! peak `|τ|`, RMS `τ`, control energy `∫ |τ θ̇| dt` and the chattering index
 //! `RMS(Δτ / dt_ctrl)` over consecutive samples.
 
+use hydroarm_plant::{Lanes, Mask, Pair};
 use serde::{Deserialize, Serialize};
 
-/// Mean, RMS and max of `|x|` over the samples.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-struct AbsStats {
-    sum_abs: [f64; 2],
-    sum_sq: [f64; 2],
-    max_abs: [f64; 2],
+/// Mean, RMS and max of `|x|` over the samples, per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AbsStats<const L: usize> {
+    sum_abs: Pair<L>,
+    sum_sq: Pair<L>,
+    max_abs: Pair<L>,
 }
 
-impl AbsStats {
-    #[inline]
-    fn add(&mut self, x: [f64; 2]) {
+impl<const L: usize> Default for AbsStats<L> {
+    fn default() -> Self {
+        Self {
+            sum_abs: [Lanes::splat(0.0); 2],
+            sum_sq: [Lanes::splat(0.0); 2],
+            max_abs: [Lanes::splat(0.0); 2],
+        }
+    }
+}
+
+impl<const L: usize> AbsStats<L> {
+    /// Adds `x` in the lanes of `on`.
+    #[inline(always)]
+    fn add(&mut self, x: &Pair<L>, on: Mask<L>) {
         for j in 0..2 {
             let a = x[j].abs();
-            self.sum_abs[j] += a;
-            self.sum_sq[j] += a * a;
-            self.max_abs[j] = self.max_abs[j].max(a);
+            self.sum_abs[j] = on.select(self.sum_abs[j] + a, self.sum_abs[j]);
+            self.sum_sq[j] = on.select(self.sum_sq[j] + a * a, self.sum_sq[j]);
+            self.max_abs[j] = on.select(self.max_abs[j].zip(a, f64::max), self.max_abs[j]);
+        }
+    }
+
+    fn copy_lane<const M: usize>(&mut self, l: usize, from: &AbsStats<M>, k: usize) {
+        for j in 0..2 {
+            self.sum_abs[j].0[l] = from.sum_abs[j].0[k];
+            self.sum_sq[j].0[l] = from.sum_sq[j].0[k];
+            self.max_abs[j].0[l] = from.max_abs[j].0[k];
         }
     }
 
     fn mean(&self, n: f64) -> [f64; 2] {
-        self.sum_abs.map(|s| s / n)
+        [self.sum_abs[0].0[0] / n, self.sum_abs[1].0[0] / n]
     }
 
     fn rms(&self, n: f64) -> [f64; 2] {
-        self.sum_sq.map(|s| (s / n).sqrt())
+        [
+            (self.sum_sq[0].0[0] / n).sqrt(),
+            (self.sum_sq[1].0[0] / n).sqrt(),
+        ]
+    }
+
+    fn max(&self) -> [f64; 2] {
+        [self.max_abs[0].0[0], self.max_abs[1].0[0]]
     }
 }
 
@@ -53,82 +80,183 @@ pub struct Sample {
     pub theta_dot: [f64; 2],
 }
 
+/// [`Sample`]s of `L` lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleLanes<const L: usize> {
+    /// Tracking error `θd − θ`.
+    pub tracking: Pair<L>,
+    /// `x̂1 − θ`.
+    pub observer_angle: Pair<L>,
+    /// `x̂2 − θ̇`.
+    pub observer_velocity: Pair<L>,
+    /// `x̂3 − x3`.
+    pub observer_disturbance: Pair<L>,
+    /// Applied torque `τ`.
+    pub tau: Pair<L>,
+    /// Joint rates `θ̇`.
+    pub theta_dot: Pair<L>,
+}
+
+impl From<&Sample> for SampleLanes<1> {
+    fn from(s: &Sample) -> Self {
+        let p = |v: [f64; 2]| [Lanes([v[0]]), Lanes([v[1]])];
+        Self {
+            tracking: p(s.tracking),
+            observer_angle: p(s.observer_angle),
+            observer_velocity: p(s.observer_velocity),
+            observer_disturbance: p(s.observer_disturbance),
+            tau: p(s.tau),
+            theta_dot: p(s.theta_dot),
+        }
+    }
+}
+
+/// Running sums of the metrics of `L` episodes or runs, one lane each;
+/// allocation-free. [`MetricsAccumulator`] is one lane of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsLanes<const L: usize> {
+    count: [u64; L],
+    pairs: [u64; L],
+    tracking: AbsStats<L>,
+    observer_angle: AbsStats<L>,
+    observer_velocity: AbsStats<L>,
+    observer_disturbance: AbsStats<L>,
+    torque: AbsStats<L>,
+    energy: Pair<L>,
+    chatter_sq: Pair<L>,
+    last_tau: Pair<L>,
+    has_last: Mask<L>,
+    dt: [f64; L],
+}
+
+impl<const L: usize> Default for MetricsLanes<L> {
+    fn default() -> Self {
+        Self {
+            count: [0; L],
+            pairs: [0; L],
+            tracking: AbsStats::default(),
+            observer_angle: AbsStats::default(),
+            observer_velocity: AbsStats::default(),
+            observer_disturbance: AbsStats::default(),
+            torque: AbsStats::default(),
+            energy: [Lanes::splat(0.0); 2],
+            chatter_sq: [Lanes::splat(0.0); 2],
+            last_tau: [Lanes::splat(0.0); 2],
+            has_last: Mask::splat(false),
+            dt: [0.0; L],
+        }
+    }
+}
+
+impl<const L: usize> MetricsLanes<L> {
+    /// Adds one control tick of length `dt` in the lanes of `on`.
+    #[inline(always)]
+    pub fn add(&mut self, s: &SampleLanes<L>, dt: f64, on: Mask<L>) {
+        for l in 0..L {
+            if on.0[l] {
+                self.count[l] += 1;
+                self.pairs[l] += u64::from(self.has_last.0[l]);
+                self.dt[l] = dt;
+            }
+        }
+        self.tracking.add(&s.tracking, on);
+        self.observer_angle.add(&s.observer_angle, on);
+        self.observer_velocity.add(&s.observer_velocity, on);
+        self.observer_disturbance.add(&s.observer_disturbance, on);
+        self.torque.add(&s.tau, on);
+        // Σ (Δτ)² over consecutive samples, divided by dt² once in `finish`.
+        let chatter = on & self.has_last;
+        for j in 0..2 {
+            let energy = self.energy[j] + (s.tau[j] * s.theta_dot[j]).abs() * dt;
+            self.energy[j] = on.select(energy, self.energy[j]);
+            let step = s.tau[j] - self.last_tau[j];
+            self.chatter_sq[j] = chatter.select(self.chatter_sq[j] + step * step, self.chatter_sq[j]);
+            self.last_tau[j] = on.select(s.tau[j], self.last_tau[j]);
+        }
+        self.has_last = self.has_last | on;
+    }
+
+    /// Copies lane `k` of `from` into lane `l`.
+    fn copy_lane<const M: usize>(&mut self, l: usize, from: &MetricsLanes<M>, k: usize) {
+        self.count[l] = from.count[k];
+        self.pairs[l] = from.pairs[k];
+        self.tracking.copy_lane(l, &from.tracking, k);
+        self.observer_angle.copy_lane(l, &from.observer_angle, k);
+        self.observer_velocity.copy_lane(l, &from.observer_velocity, k);
+        self.observer_disturbance.copy_lane(l, &from.observer_disturbance, k);
+        self.torque.copy_lane(l, &from.torque, k);
+        for j in 0..2 {
+            self.energy[j].0[l] = from.energy[j].0[k];
+            self.chatter_sq[j].0[l] = from.chatter_sq[j].0[k];
+            self.last_tau[j].0[l] = from.last_tau[j].0[k];
+        }
+        self.has_last.0[l] = from.has_last.0[k];
+        self.dt[l] = from.dt[k];
+    }
+
+    /// Packs `accumulators` into the first lanes.
+    pub fn gather(accumulators: &[MetricsAccumulator]) -> Self {
+        let mut out = Self::default();
+        for (l, acc) in accumulators.iter().enumerate() {
+            out.copy_lane(l, &acc.0, 0);
+        }
+        out
+    }
+
+    /// Writes the first lanes back into `accumulators`.
+    pub fn scatter(&self, accumulators: &mut [MetricsAccumulator]) {
+        for (l, acc) in accumulators.iter_mut().enumerate() {
+            acc.0.copy_lane(0, self, l);
+        }
+    }
+}
+
 /// Running sums of the metrics of one episode or run; allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct MetricsAccumulator {
-    count: u64,
-    pairs: u64,
-    tracking: AbsStats,
-    observer_angle: AbsStats,
-    observer_velocity: AbsStats,
-    observer_disturbance: AbsStats,
-    torque: AbsStats,
-    energy: [f64; 2],
-    chatter_sq: [f64; 2],
-    last_tau: Option<[f64; 2]>,
-    dt: f64,
-}
+pub struct MetricsAccumulator(MetricsLanes<1>);
 
 impl MetricsAccumulator {
     /// Adds one control tick of length `dt`.
     #[inline]
     pub fn add(&mut self, s: &Sample, dt: f64) {
-        self.count += 1;
-        self.tracking.add(s.tracking);
-        self.observer_angle.add(s.observer_angle);
-        self.observer_velocity.add(s.observer_velocity);
-        self.observer_disturbance.add(s.observer_disturbance);
-        self.torque.add(s.tau);
-        for j in 0..2 {
-            self.energy[j] += (s.tau[j] * s.theta_dot[j]).abs() * dt;
-        }
-        if let Some(last) = self.last_tau {
-            // Σ (Δτ)², divided by dt² once in `finish`.
-            self.pairs += 1;
-            for j in 0..2 {
-                let step = s.tau[j] - last[j];
-                self.chatter_sq[j] += step * step;
-            }
-        }
-        self.dt = dt;
-        self.last_tau = Some(s.tau);
+        self.0.add(&SampleLanes::from(s), dt, Mask::splat(true));
     }
 
     /// Number of samples so far.
     pub fn count(&self) -> u64 {
-        self.count
+        self.0.count[0]
     }
 
     /// The metrics of the samples so far (zeros if there are none).
     pub fn finish(&self) -> Metrics {
-        let n = self.count.max(1) as f64;
-        let pairs = self.pairs.max(1) as f64;
+        let m = &self.0;
+        let n = m.count[0].max(1) as f64;
+        let pairs = m.pairs[0].max(1) as f64;
         let (t, a, v, d) = (
-            &self.tracking,
-            &self.observer_angle,
-            &self.observer_velocity,
-            &self.observer_disturbance,
+            &m.tracking,
+            &m.observer_angle,
+            &m.observer_velocity,
+            &m.observer_disturbance,
         );
+        let dt = m.dt[0].max(f64::MIN_POSITIVE);
         Metrics {
-            samples: self.count,
+            samples: m.count[0],
             tracking_mean_abs: t.mean(n),
             tracking_rms: t.rms(n),
-            tracking_max: t.max_abs,
+            tracking_max: t.max(),
             observer_angle_mean_abs: a.mean(n),
             observer_angle_rms: a.rms(n),
-            observer_angle_max: a.max_abs,
+            observer_angle_max: a.max(),
             observer_velocity_mean_abs: v.mean(n),
             observer_velocity_rms: v.rms(n),
-            observer_velocity_max: v.max_abs,
+            observer_velocity_max: v.max(),
             observer_disturbance_mean_abs: d.mean(n),
             observer_disturbance_rms: d.rms(n),
-            observer_disturbance_max: d.max_abs,
-            peak_torque: self.torque.max_abs,
-            rms_torque: self.torque.rms(n),
-            energy: self.energy,
-            chattering: self
-                .chatter_sq
-                .map(|s| (s / pairs).sqrt() / self.dt.max(f64::MIN_POSITIVE)),
+            observer_disturbance_max: d.max(),
+            peak_torque: m.torque.max(),
+            rms_torque: m.torque.rms(n),
+            energy: [m.energy[0].0[0], m.energy[1].0[0]],
+            chattering: [0, 1].map(|j| (m.chatter_sq[j].0[0] / pairs).sqrt() / dt),
         }
     }
 }

@@ -25,7 +25,7 @@ use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{check, invalid, Result};
-use crate::metrics::Sample;
+use crate::metrics::{Sample, SampleLanes};
 
 /// The evolving state of one closed loop.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -299,19 +299,18 @@ impl<const L: usize> BlockRecord<L> {
         }
     }
 
-    /// Lane `l`'s metrics sample.
-    #[inline]
-    pub fn sample(&self, l: usize) -> Sample {
+    /// The metrics samples of every lane.
+    #[inline(always)]
+    pub fn samples(&self) -> SampleLanes<L> {
         let s = &self.state;
-        let at = |p: &Pair<L>, j: usize| p[j].0[l];
-        let diff = |a: &Pair<L>, b: &Pair<L>| [at(a, 0) - at(b, 0), at(a, 1) - at(b, 1)];
-        Sample {
+        let diff = |a: &Pair<L>, b: &Pair<L>| [a[0] - b[0], a[1] - b[1]];
+        SampleLanes {
             tracking: diff(&self.reference[0], &s.theta),
             observer_angle: diff(&self.xhat.xhat1, &s.theta),
             observer_velocity: diff(&self.xhat.xhat2, &s.theta_dot),
             observer_disturbance: diff(&self.xhat.xhat3, &self.x3),
-            tau: [at(&self.tau, 0), at(&self.tau, 1)],
-            theta_dot: [at(&s.theta_dot, 0), at(&s.theta_dot, 1)],
+            tau: self.tau,
+            theta_dot: s.theta_dot,
         }
     }
 }

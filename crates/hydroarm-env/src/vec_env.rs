@@ -18,14 +18,14 @@
 //! same block boundaries.
 
 use hydroarm_control::{Baseline, BaselineConfig};
-use hydroarm_plant::{Lanes, Mask, Model, Plant, PlantParams, State};
+use hydroarm_plant::{Lanes, Mask, Model, Pair, Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioRng};
 use nalgebra::Vector2;
 use rand::RngExt;
 
 use crate::config::{Autoreset, Control, EnvConfig, InstructionSet, Range};
 use crate::error::{EnvError, Result};
-use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::metrics::{Metrics, MetricsAccumulator, MetricsLanes};
 use crate::tick::{tick, Block, Drive, DriveMode, Lane, LoopSettings, BLOCK};
 
 /// Per-joint observation features, in order; each is two values (joint 1, joint 2).
@@ -608,6 +608,41 @@ struct StepTotals {
     divergence: Divergence,
 }
 
+/// [`StepTotals`] of a block.
+#[derive(Debug, Clone, Copy)]
+struct BlockTotals {
+    abs_e: Pair<BLOCK>,
+    tau_sq: Pair<BLOCK>,
+    last_tau: Pair<BLOCK>,
+    ticks: [u32; BLOCK],
+    divergence: [Divergence; BLOCK],
+}
+
+impl Default for BlockTotals {
+    fn default() -> Self {
+        Self {
+            abs_e: [Lanes::splat(0.0); 2],
+            tau_sq: [Lanes::splat(0.0); 2],
+            last_tau: [Lanes::splat(0.0); 2],
+            ticks: [0; BLOCK],
+            divergence: [Divergence::None; BLOCK],
+        }
+    }
+}
+
+impl BlockTotals {
+    fn lane(&self, l: usize) -> StepTotals {
+        let v = |p: &Pair<BLOCK>| [p[0].0[l], p[1].0[l]];
+        StepTotals {
+            abs_e: v(&self.abs_e),
+            tau_sq: v(&self.tau_sq),
+            ticks: self.ticks[l],
+            last_tau: v(&self.last_tau),
+            divergence: self.divergence[l],
+        }
+    }
+}
+
 /// One agent step of environments `start .. start + n` (`n ≤ BLOCK`) of
 /// `s`: `frame_skip` control ticks of the block with each action held.
 /// Environments whose episode ended only reset (NEXT_STEP autoreset).
@@ -645,7 +680,7 @@ fn step_block(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
     let range = start..start + n;
     let mut block = Block::<BLOCK>::gather(&s.lanes[range.clone()]);
     let model = Model::<BLOCK>::gather(&s.plants[range.clone()]);
-    let mut totals = [StepTotals::default(); BLOCK];
+    let mut totals = BlockTotals::default();
     let frames = Frames {
         shared,
         model: &model,
@@ -662,7 +697,7 @@ fn step_block(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
     for l in 0..n {
         if alive.0[l] {
             s.lanes[start + l] = block.lane(l);
-            finish_step(shared, s, start + l, &totals[l]);
+            finish_step(shared, s, start + l, &totals.lane(l));
         }
     }
 }
@@ -684,7 +719,7 @@ impl Frames<'_> {
         metrics: &mut [MetricsAccumulator],
         alive: Mask<BLOCK>,
         block: &mut Block<BLOCK>,
-        totals: &mut [StepTotals; BLOCK],
+        totals: &mut BlockTotals,
     ) {
         match self.shared.isa {
             #[cfg(target_arch = "x86_64")]
@@ -710,7 +745,7 @@ impl Frames<'_> {
         metrics: &mut [MetricsAccumulator],
         alive: Mask<BLOCK>,
         block: &mut Block<BLOCK>,
-        totals: &mut [StepTotals; BLOCK],
+        totals: &mut BlockTotals,
     ) {
         self.run_generic(scenarios, rngs, metrics, alive, block, totals)
     }
@@ -724,7 +759,7 @@ impl Frames<'_> {
         metrics: &mut [MetricsAccumulator],
         alive: Mask<BLOCK>,
         block: &mut Block<BLOCK>,
-        totals: &mut [StepTotals; BLOCK],
+        totals: &mut BlockTotals,
     ) {
         self.run_generic(scenarios, rngs, metrics, alive, block, totals)
     }
@@ -737,10 +772,12 @@ impl Frames<'_> {
         metrics: &mut [MetricsAccumulator],
         mut alive: Mask<BLOCK>,
         block: &mut Block<BLOCK>,
-        totals: &mut [StepTotals; BLOCK],
+        totals: &mut BlockTotals,
     ) {
         let shared = self.shared;
-        let (dt, max_error) = (shared.settings.dt_ctrl, shared.config.max_error);
+        let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
+        let max_error = Lanes::splat(shared.config.max_error);
+        let mut acc = MetricsLanes::<BLOCK>::gather(metrics);
         for _ in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
@@ -755,28 +792,29 @@ impl Frames<'_> {
                 alive,
                 block,
             );
-            for (l, (acc, total)) in metrics.iter_mut().zip(totals.iter_mut()).enumerate() {
-                if !alive.0[l] {
-                    continue;
-                }
-                let sample = record.sample(l);
-                acc.add(&sample, dt);
-                total.ticks += 1;
-                for j in 0..2 {
-                    total.abs_e[j] += sample.tracking[j].abs();
-                    let u = sample.tau[j] / shared.phi;
-                    total.tau_sq[j] += u * u;
-                }
-                total.last_tau = sample.tau;
-                if !record.finite.0[l] {
-                    total.divergence = Divergence::NonFinite;
-                    alive.0[l] = false;
-                } else if sample.tracking.iter().any(|e| e.abs() > max_error) {
-                    total.divergence = Divergence::MaxError;
-                    alive.0[l] = false;
+            let sample = record.samples();
+            acc.add(&sample, dt, alive);
+            for j in 0..2 {
+                let t = totals.abs_e[j] + sample.tracking[j].abs();
+                totals.abs_e[j] = alive.select(t, totals.abs_e[j]);
+                let u = sample.tau[j] / phi;
+                totals.tau_sq[j] = alive.select(totals.tau_sq[j] + u * u, totals.tau_sq[j]);
+                totals.last_tau[j] = alive.select(sample.tau[j], totals.last_tau[j]);
+            }
+            let non_finite = alive & !record.finite;
+            let too_far = sample.tracking[0].abs().gt(max_error) | sample.tracking[1].abs().gt(max_error);
+            let too_far = alive & record.finite & too_far;
+            for l in 0..BLOCK {
+                totals.ticks[l] += u32::from(alive.0[l]);
+                if non_finite.0[l] {
+                    totals.divergence[l] = Divergence::NonFinite;
+                } else if too_far.0[l] {
+                    totals.divergence[l] = Divergence::MaxError;
                 }
             }
+            alive = alive & !(non_finite | too_far);
         }
+        acc.scatter(metrics);
     }
 }
 

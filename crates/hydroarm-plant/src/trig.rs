@@ -42,18 +42,17 @@ fn cos_sin_increment<const L: usize>(delta: Lanes<L>) -> (Lanes<L>, Lanes<L>) {
     let x2 = delta * delta;
     let sin_tiny = delta * (1.0 + x2 * (SIN_TAYLOR[1] + x2 * SIN_TAYLOR[2]));
     let cos_tiny = 1.0 + x2 * (COS_TAYLOR[1] + x2 * (COS_TAYLOR[2] + x2 * COS_TAYLOR[3]));
-    let largest = delta.max_abs();
-    if largest <= TINY_ANGLE {
-        return (cos_tiny, sin_tiny);
-    }
     let magnitude = delta.abs();
     let tiny = magnitude.le(Lanes::splat(TINY_ANGLE));
+    if tiny.all() {
+        return (cos_tiny, sin_tiny);
+    }
     let small_sin: [f64; 6] = std::array::from_fn(|k| SIN_TAYLOR[k]);
     let small_cos: [f64; 6] = std::array::from_fn(|k| COS_TAYLOR[k]);
     let mut sin = tiny.select(sin_tiny, delta * fast::horner(x2, &small_sin));
     let mut cos = tiny.select(cos_tiny, fast::horner(x2, &small_cos));
-    if largest > SMALL_ANGLE || largest.is_nan() {
-        let small = magnitude.le(Lanes::splat(SMALL_ANGLE));
+    let small = magnitude.le(Lanes::splat(SMALL_ANGLE));
+    if !small.all() {
         let (s, c) = fast::sin_cos(delta);
         sin = small.select(sin, s);
         cos = small.select(cos, c);
