@@ -1,5 +1,5 @@
 //! Steps a batch of the default environment, for profilers.
-//! `cargo run --release -p hydroarm-env --example profile_vec -- [num_envs] [steps] [residual]`
+//! `cargo run --release -p hydroarm-env --example profile_vec -- [num_envs] [steps] [residual|direct] [paper]`
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
 
@@ -11,14 +11,14 @@ fn main() {
         Some("direct") => Control::Direct,
         _ => Control::Residual,
     };
-    let mut env = VecEnv::new(
-        EnvConfig {
+    let config = match args.next().as_deref() {
+        Some("paper") => EnvConfig::paper(control),
+        _ => EnvConfig {
             control,
             ..EnvConfig::default()
         },
-        n,
-    )
-    .unwrap();
+    };
+    let mut env = VecEnv::new(config, n).unwrap();
     let mut buf = Buffers::for_env(&env);
     env.reset(Some(0), None, None, buf.outputs()).unwrap();
     let actions = vec![0.0; 2 * n];

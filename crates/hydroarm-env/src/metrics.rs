@@ -170,7 +170,8 @@ impl<const L: usize> MetricsLanes<L> {
             let energy = self.energy[j] + (s.tau[j] * s.theta_dot[j]).abs() * dt;
             self.energy[j] = on.select(energy, self.energy[j]);
             let step = s.tau[j] - self.last_tau[j];
-            self.chatter_sq[j] = chatter.select(self.chatter_sq[j] + step * step, self.chatter_sq[j]);
+            self.chatter_sq[j] =
+                chatter.select(self.chatter_sq[j] + step * step, self.chatter_sq[j]);
             self.last_tau[j] = on.select(s.tau[j], self.last_tau[j]);
         }
         self.has_last = self.has_last | on;
@@ -182,8 +183,10 @@ impl<const L: usize> MetricsLanes<L> {
         self.pairs[l] = from.pairs[k];
         self.tracking.copy_lane(l, &from.tracking, k);
         self.observer_angle.copy_lane(l, &from.observer_angle, k);
-        self.observer_velocity.copy_lane(l, &from.observer_velocity, k);
-        self.observer_disturbance.copy_lane(l, &from.observer_disturbance, k);
+        self.observer_velocity
+            .copy_lane(l, &from.observer_velocity, k);
+        self.observer_disturbance
+            .copy_lane(l, &from.observer_disturbance, k);
         self.torque.copy_lane(l, &from.torque, k);
         for j in 0..2 {
             self.energy[j].0[l] = from.energy[j].0[k];

@@ -447,7 +447,15 @@ impl VecEnv {
         }
         self.run(out, |shared, slots| {
             for start in (0..slots.len()).step_by(BLOCK) {
-                step_block(shared, slots, start, BLOCK.min(slots.len() - start));
+                let n = BLOCK.min(slots.len() - start);
+                if n > NARROW_MAX {
+                    step_block::<BLOCK>(shared, slots, start, n);
+                } else {
+                    // A nearly empty block costs more than its lanes one at a time.
+                    for i in start..start + n {
+                        step_block::<1>(shared, slots, i, 1);
+                    }
+                }
             }
         })
     }
@@ -608,31 +616,35 @@ struct StepTotals {
     divergence: Divergence,
 }
 
-/// [`StepTotals`] of a block.
+/// Environments at the end of a batch up to which single lanes are stepped
+/// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
+const NARROW_MAX: usize = 2;
+
+/// [`StepTotals`] of a block of `W` lanes.
 #[derive(Debug, Clone, Copy)]
-struct BlockTotals {
-    abs_e: Pair<BLOCK>,
-    tau_sq: Pair<BLOCK>,
-    last_tau: Pair<BLOCK>,
-    ticks: [u32; BLOCK],
-    divergence: [Divergence; BLOCK],
+struct BlockTotals<const W: usize> {
+    abs_e: Pair<W>,
+    tau_sq: Pair<W>,
+    last_tau: Pair<W>,
+    ticks: [u32; W],
+    divergence: [Divergence; W],
 }
 
-impl Default for BlockTotals {
+impl<const W: usize> Default for BlockTotals<W> {
     fn default() -> Self {
         Self {
             abs_e: [Lanes::splat(0.0); 2],
             tau_sq: [Lanes::splat(0.0); 2],
             last_tau: [Lanes::splat(0.0); 2],
-            ticks: [0; BLOCK],
-            divergence: [Divergence::None; BLOCK],
+            ticks: [0; W],
+            divergence: [Divergence::None; W],
         }
     }
 }
 
-impl BlockTotals {
+impl<const W: usize> BlockTotals<W> {
     fn lane(&self, l: usize) -> StepTotals {
-        let v = |p: &Pair<BLOCK>| [p[0].0[l], p[1].0[l]];
+        let v = |p: &Pair<W>| [p[0].0[l], p[1].0[l]];
         StepTotals {
             abs_e: v(&self.abs_e),
             tau_sq: v(&self.tau_sq),
@@ -643,17 +655,17 @@ impl BlockTotals {
     }
 }
 
-/// One agent step of environments `start .. start + n` (`n ≤ BLOCK`) of
-/// `s`: `frame_skip` control ticks of the block with each action held.
+/// One agent step of environments `start .. start + n` (`n ≤ W`) of `s`:
+/// `frame_skip` control ticks of a block of `W` lanes with each action held.
 /// Environments whose episode ended only reset (NEXT_STEP autoreset).
-fn step_block(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
+fn step_block<const W: usize>(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
     let config = &shared.config;
     let scale = match config.control {
         Control::Direct => shared.phi,
         Control::Residual => config.residual_scale,
     };
-    let mut alive = Mask::<BLOCK>::splat(false);
-    let mut torque = [Lanes::<BLOCK>::splat(0.0); 2];
+    let mut alive = Mask::<W>::splat(false);
+    let mut torque = [Lanes::<W>::splat(0.0); 2];
     for l in 0..n {
         let i = start + l;
         s.has_final[i] = false;
@@ -678,8 +690,8 @@ fn step_block(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
         torque,
     };
     let range = start..start + n;
-    let mut block = Block::<BLOCK>::gather(&s.lanes[range.clone()]);
-    let model = Model::<BLOCK>::gather(&s.plants[range.clone()]);
+    let mut block = Block::<W>::gather(&s.lanes[range.clone()]);
+    let model = Model::<W>::gather(&s.plants[range.clone()]);
     let mut totals = BlockTotals::default();
     let frames = Frames {
         shared,
@@ -704,23 +716,27 @@ fn step_block(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) {
 
 /// The ticks of one agent step of a block: the hot loop, compiled once per
 /// instruction set.
-struct Frames<'a> {
+struct Frames<'a, const W: usize> {
     shared: &'a Shared,
-    model: &'a Model<BLOCK>,
-    drive: &'a Drive<BLOCK>,
+    model: &'a Model<W>,
+    drive: &'a Drive<W>,
 }
 
-impl Frames<'_> {
+impl<const W: usize> Frames<'_, W> {
     /// Runs the ticks with the fastest instruction set allowed.
     fn run(
         &self,
         scenarios: &mut [Scenario],
         rngs: &mut [ScenarioRng],
         metrics: &mut [MetricsAccumulator],
-        alive: Mask<BLOCK>,
-        block: &mut Block<BLOCK>,
-        totals: &mut BlockTotals,
+        alive: Mask<W>,
+        block: &mut Block<W>,
+        totals: &mut BlockTotals<W>,
     ) {
+        if W == 1 {
+            // A single lane is scalar code: wider registers do not help it.
+            return self.run_generic(scenarios, rngs, metrics, alive, block, totals);
+        }
         match self.shared.isa {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `InstructionSet::resolve` checked that the CPU has these features.
@@ -743,9 +759,9 @@ impl Frames<'_> {
         scenarios: &mut [Scenario],
         rngs: &mut [ScenarioRng],
         metrics: &mut [MetricsAccumulator],
-        alive: Mask<BLOCK>,
-        block: &mut Block<BLOCK>,
-        totals: &mut BlockTotals,
+        alive: Mask<W>,
+        block: &mut Block<W>,
+        totals: &mut BlockTotals<W>,
     ) {
         self.run_generic(scenarios, rngs, metrics, alive, block, totals)
     }
@@ -757,9 +773,9 @@ impl Frames<'_> {
         scenarios: &mut [Scenario],
         rngs: &mut [ScenarioRng],
         metrics: &mut [MetricsAccumulator],
-        alive: Mask<BLOCK>,
-        block: &mut Block<BLOCK>,
-        totals: &mut BlockTotals,
+        alive: Mask<W>,
+        block: &mut Block<W>,
+        totals: &mut BlockTotals<W>,
     ) {
         self.run_generic(scenarios, rngs, metrics, alive, block, totals)
     }
@@ -770,14 +786,14 @@ impl Frames<'_> {
         scenarios: &mut [Scenario],
         rngs: &mut [ScenarioRng],
         metrics: &mut [MetricsAccumulator],
-        mut alive: Mask<BLOCK>,
-        block: &mut Block<BLOCK>,
-        totals: &mut BlockTotals,
+        mut alive: Mask<W>,
+        block: &mut Block<W>,
+        totals: &mut BlockTotals<W>,
     ) {
         let shared = self.shared;
         let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
-        let mut acc = MetricsLanes::<BLOCK>::gather(metrics);
+        let mut acc = MetricsLanes::<W>::gather(metrics);
         for _ in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
@@ -802,9 +818,10 @@ impl Frames<'_> {
                 totals.last_tau[j] = alive.select(sample.tau[j], totals.last_tau[j]);
             }
             let non_finite = alive & !record.finite;
-            let too_far = sample.tracking[0].abs().gt(max_error) | sample.tracking[1].abs().gt(max_error);
+            let too_far =
+                sample.tracking[0].abs().gt(max_error) | sample.tracking[1].abs().gt(max_error);
             let too_far = alive & record.finite & too_far;
-            for l in 0..BLOCK {
+            for l in 0..W {
                 totals.ticks[l] += u32::from(alive.0[l]);
                 if non_finite.0[l] {
                     totals.divergence[l] = Divergence::NonFinite;

@@ -47,7 +47,7 @@ fn varied(control: Control) -> EnvConfig {
 
 #[test]
 fn thread_count_does_not_change_a_bit() {
-    // 37 environments: four full blocks of 8 and a padded one, split unevenly.
+    // 42 environments: five blocks of 8 and two single lanes, split unevenly.
     for control in [Control::Direct, Control::Residual] {
         let run = |num_threads| {
             rollout(
@@ -55,7 +55,7 @@ fn thread_count_does_not_change_a_bit() {
                     num_threads,
                     ..varied(control)
                 },
-                37,
+                42,
                 25,
                 3,
             )
@@ -68,6 +68,7 @@ fn thread_count_does_not_change_a_bit() {
 
 #[test]
 fn every_instruction_set_gives_the_same_bits() {
+    // 11 environments: a full block and a padded one.
     let supported: Vec<InstructionSet> = InstructionSet::ALL
         .into_iter()
         .filter(|isa| isa.is_supported())
