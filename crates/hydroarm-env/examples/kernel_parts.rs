@@ -129,11 +129,11 @@ fn main() {
         ("random", ScenarioConfig::random_tracking()),
     ] {
         let mut rng = stream_rng(0, 0);
-        let mut scenarios: Vec<Scenario> = (0..L)
+        let scenarios: Vec<Scenario> = (0..L)
             .map(|_| Scenario::new(&config, 100.0, &mut rng).unwrap())
             .collect();
         let settings = LoopSettings::new(1e-4, 1, 0.0, false, &scenarios[0].disturbance).unwrap();
-        let mut rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
+        let rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
         let label = format!("tick {name} avx512");
         time(&label, &|| unsafe {
             ticks_avx512(
