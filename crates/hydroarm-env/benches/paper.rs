@@ -1,11 +1,12 @@
-//! One 20 s paper-scenario run of the proposed controller (200,000 ticks) and
-//! batched stepping.
+//! One 20 s paper-scenario run of the proposed controller (200,000 ticks),
+//! batched stepping, and the batched kernel on each instruction set the CPU
+//! has (same bits, different speed).
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hydroarm_control::BaselineConfig;
-use hydroarm_env::{evaluate, Buffers, Control, EnvConfig, EvaluateConfig, VecEnv};
+use hydroarm_env::{evaluate, Buffers, Control, EnvConfig, EvaluateConfig, InstructionSet, VecEnv};
 
 fn paper(c: &mut Criterion) {
     let mut group = c.benchmark_group("paper");
@@ -44,5 +45,29 @@ fn vec_env(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, paper, vec_env);
+fn instruction_sets(c: &mut Criterion) {
+    let mut group = c.benchmark_group("instruction_set");
+    group.sample_size(10);
+    let n = 1024;
+    for isa in InstructionSet::ALL[1..]
+        .iter()
+        .filter(|isa| isa.is_supported())
+    {
+        let config = EnvConfig {
+            control: Control::Residual,
+            instruction_set: *isa,
+            ..EnvConfig::default()
+        };
+        let mut env = VecEnv::new(config, n).unwrap();
+        let mut buf = Buffers::for_env(&env);
+        env.reset(Some(0), None, None, buf.outputs()).unwrap();
+        let actions = vec![0.0; 2 * n];
+        group.bench_function(format!("step/residual/n{n}/skip100/{}", isa.name()), |b| {
+            b.iter(|| env.step(black_box(&actions), buf.outputs()).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, paper, vec_env, instruction_sets);
 criterion_main!(benches);

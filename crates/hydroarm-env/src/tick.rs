@@ -427,13 +427,25 @@ pub fn tick<const L: usize>(
     block.state = StateLanes::select(commit, &next, &block.state);
     block.xhat = ObserverLanes::select(commit, &xhat, &block.xhat);
     record.finite = finite;
+    // The next measurement: y = θ (+ noise drawn from each lane's own stream).
+    let mut noise = [Lanes::splat(0.0); 2];
     for l in 0..L {
         if alive.0[l] {
             block.tick[l] += 1;
-            let y = measure(&block.state.get(l), settings, &mut rngs[l]);
-            block.y[0].0[l] = y[0];
-            block.y[1].0[l] = y[1];
+            if settings.sensor_noise > 0.0 {
+                for n in &mut noise {
+                    n.0[l] = StandardNormal.sample(&mut rngs[l]);
+                }
+            }
         }
+    }
+    for j in 0..2 {
+        let y = if settings.sensor_noise > 0.0 {
+            block.state.theta[j] + noise[j] * settings.sensor_noise
+        } else {
+            block.state.theta[j]
+        };
+        block.y[j] = alive.select(y, block.y[j]);
     }
     record
 }

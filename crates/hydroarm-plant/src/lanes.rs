@@ -138,17 +138,6 @@ impl<const L: usize> Lanes<L> {
         }
         Bits(out)
     }
-
-    /// The largest `|x|` over the lanes (NaN counts as larger than any number).
-    #[inline(always)]
-    pub fn max_abs(self) -> f64 {
-        let mut m: f64 = 0.0;
-        for l in 0..L {
-            let a = self.0[l].abs();
-            m = if a > m || a.is_nan() { a } else { m };
-        }
-        m
-    }
 }
 
 impl<const L: usize> Bits<L> {
@@ -361,8 +350,6 @@ mod tests {
         assert_eq!(s.0, [1.0, 4.0, 3.0, 1.0]);
         assert!(a.clamp(-1.0, 1.0).0[3].is_nan());
         assert_eq!(a.clamp(-1.0, 1.0).0[..3], [1.0, -1.0, 1.0]);
-        assert!(a.max_abs().is_nan());
-        assert_eq!(b.max_abs(), 4.0);
         assert!((!a.gt(b) & b.gt(Lanes::splat(0.0))).0 == [false, true, false, true]);
     }
 }
