@@ -692,26 +692,38 @@ fn step_block<const W: usize>(shared: &Shared, s: &mut Slots<'_>, start: usize, 
     let range = start..start + n;
     let mut block = Block::<W>::gather(&s.lanes[range.clone()]);
     let model = Model::<W>::gather(&s.plants[range.clone()]);
-    let mut totals = BlockTotals::default();
-    let frames = Frames {
+    let mut run = BlockRun {
+        scenarios: &mut s.scenarios[range.clone()],
+        rngs: &mut s.rngs[range.clone()],
+        metrics: &mut s.metrics[range],
+        alive,
+        block: &mut block,
+        totals: BlockTotals::default(),
+    };
+    Frames {
         shared,
         model: &model,
         drive: &drive,
-    };
-    frames.run(
-        &mut s.scenarios[range.clone()],
-        &mut s.rngs[range.clone()],
-        &mut s.metrics[range],
-        alive,
-        &mut block,
-        &mut totals,
-    );
+    }
+    .run(&mut run);
+    let totals = run.totals;
     for l in 0..n {
         if alive.0[l] {
             s.lanes[start + l] = block.lane(l);
             finish_step(shared, s, start + l, &totals.lane(l));
         }
     }
+}
+
+/// What the ticks of a block's agent step read and write.
+struct BlockRun<'a, const W: usize> {
+    scenarios: &'a mut [Scenario],
+    rngs: &'a mut [ScenarioRng],
+    metrics: &'a mut [MetricsAccumulator],
+    /// Lanes still in their episode.
+    alive: Mask<W>,
+    block: &'a mut Block<W>,
+    totals: BlockTotals<W>,
 }
 
 /// The ticks of one agent step of a block: the hot loop, compiled once per
@@ -722,74 +734,52 @@ struct Frames<'a, const W: usize> {
     drive: &'a Drive<W>,
 }
 
+/// Copies of [`Frames::run_generic`] compiled for more instructions than the
+/// build target's baseline; callers check the CPU first.
+macro_rules! compiled_for {
+    ($($name:ident = $features:literal),* $(,)?) => {$(
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        fn $name(&self, run: &mut BlockRun<'_, W>) {
+            self.run_generic(run)
+        }
+    )*};
+}
+
 impl<const W: usize> Frames<'_, W> {
     /// Runs the ticks with the fastest instruction set allowed.
-    fn run(
-        &self,
-        scenarios: &mut [Scenario],
-        rngs: &mut [ScenarioRng],
-        metrics: &mut [MetricsAccumulator],
-        alive: Mask<W>,
-        block: &mut Block<W>,
-        totals: &mut BlockTotals<W>,
-    ) {
+    fn run(&self, run: &mut BlockRun<'_, W>) {
         if W == 1 {
             // A single lane is scalar code: wider registers do not help it.
-            return self.run_generic(scenarios, rngs, metrics, alive, block, totals);
+            return self.run_generic(run);
         }
         match self.shared.isa {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `InstructionSet::resolve` checked that the CPU has these features.
-            InstructionSet::Avx512 => unsafe {
-                self.run_avx512(scenarios, rngs, metrics, alive, block, totals)
-            },
+            InstructionSet::Avx512 => unsafe { self.run_avx512(run) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            InstructionSet::Avx2 => unsafe {
-                self.run_avx2(scenarios, rngs, metrics, alive, block, totals)
-            },
-            _ => self.run_generic(scenarios, rngs, metrics, alive, block, totals),
+            InstructionSet::Avx2 => unsafe { self.run_avx2(run) },
+            _ => self.run_generic(run),
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-    fn run_avx512(
-        &self,
-        scenarios: &mut [Scenario],
-        rngs: &mut [ScenarioRng],
-        metrics: &mut [MetricsAccumulator],
-        alive: Mask<W>,
-        block: &mut Block<W>,
-        totals: &mut BlockTotals<W>,
-    ) {
-        self.run_generic(scenarios, rngs, metrics, alive, block, totals)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn run_avx2(
-        &self,
-        scenarios: &mut [Scenario],
-        rngs: &mut [ScenarioRng],
-        metrics: &mut [MetricsAccumulator],
-        alive: Mask<W>,
-        block: &mut Block<W>,
-        totals: &mut BlockTotals<W>,
-    ) {
-        self.run_generic(scenarios, rngs, metrics, alive, block, totals)
-    }
+    compiled_for!(
+        run_avx512 = "avx512f,avx512dq,avx512vl,avx2,fma",
+        run_avx2 = "avx2,fma",
+    );
 
     #[inline(always)]
-    fn run_generic(
-        &self,
-        scenarios: &mut [Scenario],
-        rngs: &mut [ScenarioRng],
-        metrics: &mut [MetricsAccumulator],
-        mut alive: Mask<W>,
-        block: &mut Block<W>,
-        totals: &mut BlockTotals<W>,
-    ) {
+    fn run_generic(&self, run: &mut BlockRun<'_, W>) {
+        let BlockRun {
+            scenarios,
+            rngs,
+            metrics,
+            alive,
+            block,
+            totals,
+        } = run;
+        let mut alive = *alive;
         let shared = self.shared;
         let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
