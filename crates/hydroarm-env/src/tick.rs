@@ -25,7 +25,7 @@ use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{check, invalid, Result};
-use crate::metrics::{Sample, SampleLanes};
+use crate::metrics::SampleLanes;
 
 /// The evolving state of one closed loop.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -228,22 +228,6 @@ pub struct TickRecord {
     pub tau_w: Vector2<f64>,
     /// The applied torque `τ`.
     pub tau: Vector2<f64>,
-}
-
-impl TickRecord {
-    /// The metrics sample of this tick.
-    #[inline]
-    pub fn sample(&self) -> Sample {
-        let arr = |v: Vector2<f64>| [v[0], v[1]];
-        Sample {
-            tracking: arr(self.reference.theta_d - self.state.theta),
-            observer_angle: arr(self.xhat.xhat1 - self.state.theta),
-            observer_velocity: arr(self.xhat.xhat2 - self.state.theta_dot),
-            observer_disturbance: arr(self.xhat.xhat3 - self.x3),
-            tau: arr(self.tau),
-            theta_dot: arr(self.state.theta_dot),
-        }
-    }
 }
 
 /// What a block's tick saw, lane by lane (see [`TickRecord`]).
