@@ -331,6 +331,11 @@ impl VecEnv {
         &self.shared.config
     }
 
+    /// The instruction set the kernel runs on (`Auto` resolved).
+    pub fn instruction_set(&self) -> InstructionSet {
+        self.shared.isa
+    }
+
     /// The baseline's configuration.
     pub fn baseline_config(&self) -> &BaselineConfig {
         self.shared.baseline.config()

@@ -100,7 +100,17 @@ fn every_instruction_set_gives_the_same_bits() {
             1,
         );
         if isa.is_supported() {
-            assert!(built.is_ok());
+            // The kernel runs on the set asked for; `auto` on the fastest one.
+            let best = [InstructionSet::Avx512, InstructionSet::Avx2]
+                .into_iter()
+                .find(|i| i.is_supported())
+                .unwrap_or(InstructionSet::Baseline);
+            let want = if isa == InstructionSet::Auto {
+                best
+            } else {
+                isa
+            };
+            assert_eq!(built.unwrap().instruction_set(), want);
         } else {
             let err = built.unwrap_err().to_string();
             assert!(
