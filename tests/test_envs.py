@@ -612,6 +612,36 @@ def test_nested_keywords_merge_into_the_defaults() -> None:
     assert 0.8 <= env.plant_params.cd <= 1.6 and env.plant_params.payload_mass == 0.5
 
 
+def test_baseline_parameters_are_keywords_and_run_like_evaluate() -> None:
+    params = {
+        "observer_params": {"k1": 90.0, "k2": 4220.0, "k3": 3750.0},
+        "law_params": {"k1": [40.0, 25.0], "epsilon": 3.0, "varpi": 30.0},
+        "limiter": {"mu": 800.0},
+        "velocity": "xhat2",
+    }
+    env = make("hydroarm/PaperTracking-v0", duration=0.3, **params)
+    config = env.config
+    assert config["observer_params"]["k2"] == 4220.0 and config["observer_params"]["alpha1"] == 0.7
+    assert config["law_params"]["k1"] == [40.0, 25.0] and config["law_params"]["psi"] == 5.0
+    env.reset(seed=0)
+    while True:
+        _, _, terminated, truncated, info = env.step(np.zeros(2))
+        if terminated or truncated:
+            break
+    ref = hydroarm.evaluate("fteso-gftsmc", duration=0.3, **params)
+    # The environment's metrics cover [0, T); evaluate's also t = T.
+    e = np.abs(ref.traces["theta_d"][:-1] - ref.traces["theta"][:-1]).mean(axis=0)
+    np.testing.assert_allclose(info["episode_metrics"]["tracking_mean_abs"], e, rtol=1e-12)
+    default = make("hydroarm/PaperTracking-v0", duration=0.3)
+    default.reset(seed=0)
+    for _ in range(30):
+        _, _, _, _, dinfo = default.step(np.zeros(2))
+    assert (
+        dinfo["episode_metrics"]["tracking_mean_abs"]
+        != info["episode_metrics"]["tracking_mean_abs"]
+    )
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_unknown_keyword_raises_config_error(env_id: str) -> None:
     with pytest.raises(ConfigError, match="`bogus`"):
@@ -638,6 +668,11 @@ def test_unknown_keyword_raises_config_error(env_id: str) -> None:
         ({"task": "swim"}, "`task`"),
         ({"reward": {1: 2}}, "`reward`"),
         ({"max_episode_steps_typo": 3}, "max_episode_steps_typo"),
+        ({"observer_params": {"k3": 0.0}}, "observer_params.k3"),
+        ({"law_params": {"k2": [60.0, -1.0]}}, r"law_params.k2\[1\]"),
+        ({"law_params": {"varpi": float("inf")}}, "law_params.varpi"),
+        ({"law_params": {"gain": 1.0}}, "gain"),
+        ({"limiter": {"mu": -5.0}}, "limiter.mu"),
     ],
 )
 def test_invalid_keyword_raises_config_error(kwargs: dict[str, Any], field: str) -> None:

@@ -1,7 +1,9 @@
 //! Configuration of the vectorised environment. One serde struct; every field
 //! is a keyword argument of `gymnasium.make` on the Python side.
 
-use hydroarm_control::{BaselineConfig, LimiterParams, Velocity};
+use hydroarm_control::{
+    BaselineConfig, LimiterParams, ObserverParams, SlidingModeParams, Velocity,
+};
 use hydroarm_plant::PlantParams;
 use hydroarm_scenario::{DisturbanceConfig, ReferenceConfig, ScenarioConfig};
 use serde::{Deserialize, Serialize};
@@ -227,6 +229,12 @@ pub struct EnvConfig {
     pub baseline: String,
     /// Residual torque per unit action (N·m).
     pub residual_scale: f64,
+    /// The baseline's observer gains (`k1, k2, k3`, the FTESO's `alpha1..3`
+    /// and `eta1..3`); the paper's Table 3 by default.
+    pub observer_params: ObserverParams,
+    /// The baseline's law gains (`k1, k2` per joint, `p, q`, `epsilon`, `psi`,
+    /// `varpi`); the paper's by default.
+    pub law_params: SlidingModeParams,
     /// The limiter's ramp and bound `φ` (N·m); `φ` also scales direct actions.
     pub limiter: LimiterParams,
     /// Velocity signal of the baseline's error rate.
@@ -274,6 +282,8 @@ impl Default for EnvConfig {
             control: Control::Direct,
             baseline: "fteso-gftsmc".to_owned(),
             residual_scale: 5.0,
+            observer_params: ObserverParams::default(),
+            law_params: SlidingModeParams::default(),
             limiter: LimiterParams::default(),
             velocity: Velocity::default(),
             reference: scenario.reference,
@@ -321,6 +331,8 @@ impl EnvConfig {
     /// The baseline configuration this environment runs.
     pub fn baseline_config(&self) -> Result<BaselineConfig> {
         let mut b = BaselineConfig::from_name(&self.baseline)?;
+        b.observer_params = self.observer_params;
+        b.law_params = self.law_params;
         b.limiter = self.limiter;
         b.velocity = self.velocity;
         b.nominal = self.nominal;
@@ -428,16 +440,29 @@ impl EnvConfig {
         self.nominal
             .validate()
             .map_err(|e| prefix("nominal", e.into()))?;
+        self.observer_params
+            .validate()
+            .map_err(|e| prefix("observer_params", e.into()))?;
+        self.law_params
+            .validate()
+            .map_err(|e| prefix("law_params", e.into()))?;
+        hydroarm_control::Limiter::new(self.limiter, true)
+            .map_err(|e| prefix("limiter", e.into()))?;
         hydroarm_control::Baseline::new(self.baseline_config()?)?;
         self.scenario().validate()?;
         Ok(())
     }
 }
 
-/// Puts `section.` before the field of a plant-parameter error.
+/// Puts `section.` before the field of a plant- or control-parameter error.
 fn prefix(section: &str, e: crate::EnvError) -> crate::EnvError {
     match e {
         crate::EnvError::Plant(hydroarm_plant::PlantError::InvalidParameter {
+            field,
+            value,
+            reason,
+        }) => invalid(&format!("{section}.{field}"), value, reason),
+        crate::EnvError::Control(hydroarm_control::ControlError::InvalidParameter {
             field,
             value,
             reason,

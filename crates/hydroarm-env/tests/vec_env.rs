@@ -1,6 +1,9 @@
 //! The vectorised environment: determinism across batch sizes and threads,
 //! parity with `evaluate`, autoreset, bad input, divergence.
 
+use hydroarm_control::{
+    BaselineConfig, LimiterParams, ObserverParams, SlidingModeParams, Velocity,
+};
 use hydroarm_env::{
     evaluate, Autoreset, Buffers, Control, Divergence, EnvConfig, EvaluateConfig, InstructionSet,
     Randomization, VecEnv,
@@ -188,28 +191,26 @@ fn different_seeds_differ() {
     assert_ne!(a, b);
 }
 
-#[test]
-fn residual_with_zero_action_reproduces_evaluate() {
-    let config = EnvConfig {
-        duration: 0.5,
-        frame_skip: 50,
-        ..EnvConfig::paper(Control::Residual)
-    };
+/// Steps a one-environment residual batch of `config` with zero actions and
+/// checks it tick for tick against `evaluate` of `baseline` on the paper scenario.
+fn assert_zero_residual_matches_evaluate(config: EnvConfig, baseline: BaselineConfig) {
     let mut env = VecEnv::new(config.clone(), 1).unwrap();
     let mut buf = Buffers::for_env(&env);
     env.reset(Some(0), None, None, buf.outputs()).unwrap();
     let eval = evaluate(&EvaluateConfig {
-        duration: 0.5,
+        baseline,
+        duration: config.duration,
         seed: 0,
         ..Default::default()
     })
     .unwrap();
     let theta = eval.traces.get("theta").unwrap();
     let theta_dot = eval.traces.get("theta_dot").unwrap();
+    let skip = config.frame_skip as usize;
     for k in 0..env.episode_steps() as usize {
         env.step(&[0.0, 0.0], buf.outputs()).unwrap();
         let s = env.state(0).to_array();
-        let tick = (k + 1) * 50;
+        let tick = (k + 1) * skip;
         assert_eq!(
             s,
             [
@@ -224,13 +225,128 @@ fn residual_with_zero_action_reproduces_evaluate() {
     assert!(buf.truncated[0]);
     // The episode's metrics cover its ticks, [0, T).
     let m = env.episode_metrics(0);
-    assert_eq!(m.samples, 5000);
+    assert_eq!(m.samples, env.episode_steps() * config.frame_skip as u64);
     let mut trimmed = eval.traces.clone();
     trimmed.t.pop();
     for (_, c) in trimmed.columns.iter_mut() {
         c.truncate(c.len() - 2);
     }
     assert_eq!(m, trimmed.metrics(0.0));
+}
+
+#[test]
+fn residual_with_zero_action_reproduces_evaluate() {
+    let config = EnvConfig {
+        duration: 0.5,
+        frame_skip: 50,
+        ..EnvConfig::paper(Control::Residual)
+    };
+    assert_zero_residual_matches_evaluate(config, BaselineConfig::default());
+}
+
+#[test]
+fn configured_baseline_parameters_reproduce_evaluate_with_the_same_parameters() {
+    let observer_params = ObserverParams {
+        k1: 90.0,
+        k2: 4220.0,
+        k3: 3750.0,
+        ..Default::default()
+    };
+    let law_params = SlidingModeParams {
+        k1: [40.0, 25.0],
+        epsilon: 3.0,
+        psi: 12.0,
+        varpi: 30.0,
+        ..Default::default()
+    };
+    let limiter = LimiterParams {
+        mu: 800.0,
+        phi_max: 45.0,
+    };
+    let config = EnvConfig {
+        duration: 0.5,
+        frame_skip: 50,
+        observer_params,
+        law_params,
+        limiter,
+        velocity: Velocity::Xhat2,
+        ..EnvConfig::paper(Control::Residual)
+    };
+    let baseline = BaselineConfig {
+        observer_params,
+        law_params,
+        limiter,
+        velocity: Velocity::Xhat2,
+        ..Default::default()
+    };
+    assert_eq!(config.baseline_config().unwrap(), baseline);
+    assert_zero_residual_matches_evaluate(config, baseline);
+    // And the parameters change the run: the defaults give another trajectory.
+    let mut a = VecEnv::new(EnvConfig::paper(Control::Residual), 1).unwrap();
+    let mut b = VecEnv::new(
+        EnvConfig {
+            law_params,
+            ..EnvConfig::paper(Control::Residual)
+        },
+        1,
+    )
+    .unwrap();
+    let (mut ba, mut bb) = (Buffers::for_env(&a), Buffers::for_env(&b));
+    a.reset(Some(0), None, None, ba.outputs()).unwrap();
+    b.reset(Some(0), None, None, bb.outputs()).unwrap();
+    a.step(&[0.0, 0.0], ba.outputs()).unwrap();
+    b.step(&[0.0, 0.0], bb.outputs()).unwrap();
+    assert_ne!(a.state(0).to_array(), b.state(0).to_array());
+}
+
+#[test]
+fn invalid_baseline_parameters_are_refused_with_their_dotted_path() {
+    let cases: [(EnvConfig, &str); 4] = [
+        (
+            EnvConfig {
+                observer_params: ObserverParams {
+                    k2: -1.0,
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "observer_params.k2",
+        ),
+        (
+            EnvConfig {
+                law_params: SlidingModeParams {
+                    epsilon: f64::NAN,
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "law_params.epsilon",
+        ),
+        (
+            EnvConfig {
+                law_params: SlidingModeParams {
+                    k1: [60.0, 0.0],
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "law_params.k1[1]",
+        ),
+        (
+            EnvConfig {
+                limiter: LimiterParams {
+                    mu: 0.0,
+                    phi_max: 50.0,
+                },
+                ..EnvConfig::default()
+            },
+            "limiter.mu",
+        ),
+    ];
+    for (config, field) in cases {
+        let err = VecEnv::new(config, 1).expect_err(field).to_string();
+        assert!(err.contains(&format!("`{field}`")), "{field}: {err}");
+    }
 }
 
 #[test]

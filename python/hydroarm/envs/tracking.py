@@ -73,6 +73,8 @@ class EnvConfigKwargs(TypedDict, total=False):
     control: Literal["direct", "residual"]
     baseline: str
     residual_scale: float
+    observer_params: Mapping[str, Any]
+    law_params: Mapping[str, Any]
     limiter: Mapping[str, Any]
     velocity: Literal["xhat1_dot", "xhat2"]
     reference: Mapping[str, Any]
@@ -383,8 +385,11 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       tick), ``duration`` (s).
     * ``control``: ``"direct"`` or ``"residual"``; ``baseline``: the
       controller's name (``hydroarm.list_baselines()``, ``"fteso-gftsmc"``);
-      ``residual_scale`` (5 N·m); ``limiter`` (``mu``, ``phi_max``);
-      ``velocity`` (``"xhat1_dot"`` or ``"xhat2"``).
+      ``residual_scale`` (5 N·m); the baseline's parameters
+      ``observer_params`` (``k1, k2, k3``, ``alpha1..3``, ``eta1..3``),
+      ``law_params`` (``k1, k2`` per joint, ``p, q``, ``epsilon``, ``psi``,
+      ``varpi``) and ``limiter`` (``mu``, ``phi_max``), each merged into the
+      paper's values; ``velocity`` (``"xhat1_dot"`` or ``"xhat2"``).
     * ``reference``, ``disturbance``: the scenario generators (tagged by
       ``"kind"``); ``sensor_noise`` (rad); ``continuous_disturbance``
       (evaluate a smooth disturbance at the RK4 stage times, default False).
@@ -544,7 +549,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
             self.render()
         return native.obs[0].copy(), float(native.rewards[0]), terminated, truncated, info
 
-    def render(self) -> NDArray[np.uint8] | None:
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override, unused-ignore]
         """The current frame (``"rgb_array"``), or shows it in a window (``"human"``)."""
         if self.render_mode is None:
             gym.logger.warn(
