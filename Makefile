@@ -41,7 +41,7 @@ $(VENV_STAMP): pyproject.toml
 	$(PY) -c 'import tomllib; p = tomllib.load(open("pyproject.toml", "rb")); \
 		x = p["project"]["optional-dependencies"]; \
 		print("\n".join(p["build-system"]["requires"] + p["project"]["dependencies"] \
-		+ x["dev"] + x["sb3"] + x["plots"]))' > $(VENV)/requirements.txt
+		+ x["dev"] + x["sb3"] + x["plots"] + x["ray"]))' > $(VENV)/requirements.txt
 	$(PY) -m pip install --disable-pip-version-check -r $(VENV)/requirements.txt
 	touch $@
 

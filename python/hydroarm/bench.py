@@ -189,7 +189,7 @@ def _bench_acrobot(num_envs: int | None, budget: float) -> BenchCell:
                 env.reset()
 
         calls, seconds = measure(step_single, budget)
-        env.close()
+        env.close()  # type: ignore[no-untyped-call, unused-ignore]
         return BenchCell("acrobot", 1, "single", 1, 1, calls, seconds)
 
     vec = gymnasium.vector.SyncVectorEnv(
