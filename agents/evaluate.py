@@ -134,7 +134,7 @@ class Run:
     label: str
     folder: Path
     config: dict[str, Any]
-    policy: SB3Policy
+    policy: Callable[[NDArray[np.float32]], Any]
 
     @property
     def control(self) -> str:
@@ -147,9 +147,14 @@ class Run:
 
 
 def load_run(folder: str | Path, which: str = "final", label: str | None = None) -> Run:
-    """Loads ``folder/model.zip`` (``which="best"``: ``folder/best/``) and its statistics."""
+    """Loads ``folder/model.zip`` (``which="best"``: ``folder/best/``) and its
+    statistics, or an RLlib run's checkpointed module (``agents/rllib_train.py``)."""
     folder = Path(folder)
     config = load_yaml(folder / "config.yml")
+    if config.get("algo") == "rllib_ppo":
+        from agents.rllib_train import RLlibPolicy
+
+        return Run(label or folder.name, folder, config, RLlibPolicy(folder))
     base = folder if which == "final" else folder / "best"
     model = ALGOS[config["algo"]].load(base / "model.zip", device="cpu")
     vecnormalize: VecNormalize | None = None
@@ -160,6 +165,48 @@ def load_run(folder: str | Path, which: str = "final", label: str | None = None)
         assert vecnormalize is not None
         vecnormalize.training = False
     return Run(label or folder.name, folder, config, SB3Policy(model, vecnormalize))
+
+
+@dataclass
+class Tuned:
+    """A tuned baseline (``agents/tune.py gains``' ``best.yml``): a row of the tables."""
+
+    label: str
+    baseline: str
+    params: dict[str, Any]
+    tuning_seeds: tuple[int, int]
+
+    @property
+    def agent_kwargs(self) -> dict[str, Any]:
+        return {"baseline": self.baseline, **self.params}
+
+
+TUNED_PARAMS = ("observer_params", "law_params", "limiter", "velocity")
+
+
+def load_tuned(path: str | Path) -> Tuned:
+    """Reads a ``best.yml``; refuses a file without a baseline or with other parameters."""
+    data = load_yaml(path)
+    for key in ("name", "baseline", "params", "tuning_seeds"):
+        if key not in data:
+            raise ValueError(f"{path}: missing key {key!r} (is it a best.yml of tune.py gains?)")
+    params = dict(data["params"])
+    unknown = sorted(set(params) - set(TUNED_PARAMS))
+    if unknown:
+        raise ValueError(f"{path}: params.{unknown[0]}: expected only {', '.join(TUNED_PARAMS)}")
+    lo, hi = (int(s) for s in data["tuning_seeds"])
+    return Tuned(str(data["name"]), str(data["baseline"]), params, (lo, hi))
+
+
+def check_disjoint(tuned: Sequence[Tuned], seed: int, episodes: int) -> None:
+    """Raises if an evaluation seed was also a tuning seed of one of ``tuned``."""
+    for t in tuned:
+        lo, hi = t.tuning_seeds
+        if seed <= hi and lo <= seed + episodes - 1:
+            raise ValueError(
+                f"{t.label}: tuned on seeds {lo}–{hi}, which overlap the evaluation seeds "
+                f"{seed}–{seed + episodes - 1}; choose another --seed"
+            )
 
 
 def run_set(
@@ -213,7 +260,7 @@ def _run_gymnasium(
                 seed=s, metrics=metrics, diverged=bool(terminated), steps=steps, samples=samples
             )
         )
-    env.close()
+    env.close()  # type: ignore[no-untyped-call, unused-ignore]
     return out
 
 
@@ -466,7 +513,9 @@ def set_result(labelled: Sequence[tuple[str, list[Episode]]]) -> dict[str, Any]:
 
 
 # Environment keywords that change the controller under a zero residual.
-_CONTROLLER_KEYS = frozenset({"baseline", "limiter", "velocity", "dt_ctrl", "n_sub"})
+_CONTROLLER_KEYS = frozenset(
+    {"baseline", "observer_params", "law_params", "limiter", "velocity", "dt_ctrl", "n_sub"}
+)
 
 
 def evaluate_all(
@@ -479,10 +528,13 @@ def evaluate_all(
     overrides: Mapping[str, Any] | None = None,
     policies: Mapping[str, Callable[[NDArray[np.float32]], Any]] | None = None,
     policy_control: str = "residual",
+    tuned: Sequence[Tuned] = (),
 ) -> dict[str, Any]:
-    """Every row on every set: the baselines, each run, a run's zero residual
-    where it is not already a baseline row (the run changed the controller's
-    settings), and each of ``policies`` (label → callable) in ``policy_control`` mode."""
+    """Every row on every set: the baselines, the tuned baselines, each run, a
+    run's zero residual where it is not already a baseline row (the run changed
+    the controller's settings), and each of ``policies`` (label → callable) in
+    ``policy_control`` mode."""
+    check_disjoint(tuned, seed, episodes)
     results: dict[str, Any] = {"episodes": episodes, "seed": seed, "sets": {}}
     for name in sets:
         labelled: list[tuple[str, list[Episode]]] = []
@@ -500,6 +552,8 @@ def evaluate_all(
 
         for b in baselines:
             labelled.append((b, rows_of(zero_policy, "residual", {"baseline": b})))
+        for t in tuned:
+            labelled.append((t.label, rows_of(zero_policy, "residual", t.agent_kwargs)))
         zero_done: set[str] = set()
         for run in runs:
             kw = run.agent_kwargs
@@ -581,6 +635,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default="residual",
         help="control mode of the --policy callables",
     )
+    p.add_argument(
+        "--tuned",
+        nargs="+",
+        default=[],
+        type=Path,
+        metavar="BEST_YML",
+        help="tuned baselines (tune.py gains' best.yml) as rows",
+    )
     p.add_argument("--which", choices=["final", "best"], default="final", help="model to load")
     p.add_argument("--sets", nargs="+", default=list(SCENARIO_SETS), choices=list(SCENARIO_SETS))
     p.add_argument("--episodes", type=int, default=10, help="episodes per scenario set")
@@ -620,6 +682,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     runs = [load_run(f, args.which, lab) for f, lab in zip(args.runs, labels, strict=True)]
     policies = {spec: load_callable(spec) for spec in args.policy}
     overrides = parse_kwargs(args.env_kwargs)
+    try:
+        tuned = [load_tuned(p) for p in args.tuned]
+        check_disjoint(tuned, args.seed, args.episodes)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     results = evaluate_all(
         runs,
         args.sets,
@@ -629,6 +697,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides=overrides,
         policies=policies,
         policy_control=args.policy_control,
+        tuned=tuned,
     )
     for name, data in results["sets"].items():
         print(format_table(name, data["rows"], args.episodes))

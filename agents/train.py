@@ -308,8 +308,11 @@ class TrackingEvalCallback(BaseCallback):
         eval_freq: int,
         eval_seed: int,
         best_dir: Path,
+        report: Callable[[Mapping[str, float]], None] | None = None,
     ) -> None:
         super().__init__(verbose=0)
+        self.report = report
+        self.best_energy = np.nan
         self.eval_env = eval_env
         self.baseline_env = baseline_env
         self.eval_freq = eval_freq
@@ -370,10 +373,13 @@ class TrackingEvalCallback(BaseCallback):
         )
         if e < self.best:
             self.best = e
+            self.best_energy = energy
             self.best_dir.mkdir(parents=True, exist_ok=True)
             self.model.save(self.best_dir / "model.zip")
             if train_norm is not None:
                 train_norm.save(str(self.best_dir / "vecnormalize.pkl"))
+        if self.report is not None:
+            self.report({**self.last, "best_tracking_mean_abs": self.best})
         return self.last
 
 
@@ -382,8 +388,19 @@ def build_env(config: Mapping[str, Any], n_envs: int, seed: int | None, **extra:
     return make_vec_env(config["env_id"], n_envs, seed=seed, **kwargs)
 
 
-def train(config: dict[str, Any], out: Path, progress: bool, verbose: int = 0) -> BaseAlgorithm:
-    """Trains with the resolved ``config`` and writes the run folder ``out``."""
+def train(
+    config: dict[str, Any],
+    out: Path,
+    progress: bool,
+    verbose: int = 0,
+    report: Callable[[Mapping[str, float]], None] | None = None,
+) -> BaseAlgorithm:
+    """Trains with the resolved ``config`` and writes the run folder ``out``.
+
+    ``report``, if given, is called after every evaluation with its figures
+    (``timesteps``, ``tracking_mean_abs``, ``energy``, the baseline's, and
+    ``best_tracking_mean_abs``); ``agents/tune.py`` reports them to Ray Tune.
+    """
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
     algo, seed, n_envs = config["algo"], int(config["seed"]), int(config["n_envs"])
@@ -412,7 +429,7 @@ def train(config: dict[str, Any], out: Path, progress: bool, verbose: int = 0) -
             )
         baseline_env = build_env(config, eval_episodes, None, control="residual")
         eval_cb = TrackingEvalCallback(
-            eval_env, baseline_env, eval_freq, int(config["eval_seed"]), out / "best"
+            eval_env, baseline_env, eval_freq, int(config["eval_seed"]), out / "best", report
         )
         callbacks.append(eval_cb)
     if int(config["checkpoint_freq"]) > 0:
@@ -455,6 +472,7 @@ def train(config: dict[str, Any], out: Path, progress: bool, verbose: int = 0) -
         "steps_per_s": model.num_timesteps / wall if wall > 0 else None,
         "final_eval": final,
         "best_eval_tracking_mean_abs": None if eval_cb is None else eval_cb.best,
+        "best_eval_energy": None if eval_cb is None else eval_cb.best_energy,
         "torch_threads": torch.get_num_threads(),
     }
     (out / "train_info.json").write_text(json.dumps(info, indent=2) + "\n")

@@ -31,7 +31,7 @@ from hydroarm.envs.tracking import (
     default_episode_steps,
 )
 
-__all__ = ["ENV_IDS", "TrackingEnv", "TrackingVectorEnv"]
+__all__ = ["ENV_IDS", "TrackingEnv", "TrackingVectorEnv", "register_envs"]
 
 _ENVS: dict[str, dict[str, str]] = {
     "hydroarm/Tracking-v0": {"task": "tracking", "control": "direct"},
@@ -43,7 +43,13 @@ ENV_IDS: tuple[str, ...] = tuple(_ENVS)
 """Every registered id."""
 
 
-def _register() -> None:
+def register_envs() -> None:
+    """Registers the ids with Gymnasium; a no-op for ids already there.
+
+    ``import hydroarm`` calls it. A process that creates environments by id
+    without importing hydroarm (a Ray worker) calls it first, e.g. as Ray's
+    ``runtime_env={"worker_process_setup_hook": "hydroarm.envs.register_envs"}``.
+    """
     for env_id, kwargs in _ENVS.items():
         if env_id in registry:  # a reload must not warn about overriding
             continue
@@ -56,4 +62,4 @@ def _register() -> None:
         )
 
 
-_register()
+register_envs()
