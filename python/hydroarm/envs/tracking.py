@@ -679,6 +679,9 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         "render_fps": 100,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    # A class default: gymnasium's VectorEnv.__del__ closes an environment
+    # whose __init__ raised before setting it.
+    _viewer: HumanViewer | None = None
 
     def __init__(
         self,
@@ -721,7 +724,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         self.metadata["autoreset_mode"] = mode
         self.metadata["render_fps"] = round(1.0 / (parsed["dt_ctrl"] * parsed["frame_skip"]))
         self._geometry = Geometry.from_config(parsed)
-        self._viewer: HumanViewer | None = None
+        self._viewer = None
         self.single_observation_space = spaces.Box(
             -np.inf, np.inf, shape=(native.obs_dim,), dtype=np.float32
         )
