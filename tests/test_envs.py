@@ -227,16 +227,49 @@ def test_vector_env_matches_single_envs(env_id: str) -> None:
         assert "episode_metrics" in infos[-1] and np.array(ended)[k - 1, i]
 
 
-def test_thread_count_does_not_change_results() -> None:
-    runs = []
-    for threads in (1, 2):
-        envs = TrackingVectorEnv(num_envs=8, num_threads=threads, **SHORT)
-        obs, _ = envs.reset(seed=0)
-        trace = [obs]
-        for a in actions_for(30, 8):
-            trace.append(envs.step(a)[0])
-        runs.append(np.array(trace))
-    assert np.array_equal(runs[0], runs[1])
+@pytest.mark.parametrize("control", ["direct", "residual"])
+def test_thread_count_does_not_change_results(control: str) -> None:
+    # The native batch splits into halves on 8-lane block boundaries while a
+    # half exceeds ceil(blocks / (4 threads)) blocks: with 2 threads, 34
+    # environments split into 8 + 8 + 8 + 8 + 2 (four full blocks and a tail
+    # stepped as single lanes), one piece per task; a batch of 8 never splits.
+    n, steps = 34, 60  # past the end of the 50-step episodes: autoreset too
+    variant = {
+        "control": control,
+        "sensor_noise": 1e-4,
+        "randomize": {"cd": [0.8, 1.6], "m2": [1.5, 2.5]},
+    }
+    actions = actions_for(steps, n)
+
+    def run(threads: int) -> dict[str, NDArray[Any]]:
+        envs = TrackingVectorEnv(num_envs=n, num_threads=threads, **SHORT, **variant)
+        trace: dict[str, list[NDArray[Any]]] = {"obs": [envs.reset(seed=0)[0]]}
+        for name in ("rewards", "terminated", "truncated", "ended", "tracking_rms"):
+            trace[name] = []
+        for a in actions:
+            obs, rewards, terminated, truncated, infos = envs.step(a)
+            trace["obs"].append(obs)
+            trace["rewards"].append(rewards)
+            trace["terminated"].append(terminated)
+            trace["truncated"].append(truncated)
+            if "episode_metrics" in infos:
+                trace["ended"].append(infos["_episode_metrics"])
+                trace["tracking_rms"].append(infos["episode_metrics"]["tracking_rms"])
+        state = np.array([envs.state(i) for i in range(n)])
+        return {"state": state} | {name: np.array(values) for name, values in trace.items()}
+
+    serial = run(1)
+    # Every environment ended an episode (direct control with random actions
+    # mostly by |e| > max_error, at different steps) and went on with the next.
+    assert (serial["terminated"] | serial["truncated"]).any(axis=0).all()
+    # Every environment has its own trajectory, so lanes mixed up between
+    # threads would show.
+    assert len({row.tobytes() for row in serial["state"]}) == n
+    for threads in (2, 3, 0):  # 0: rayon's global pool
+        parallel = run(threads)
+        for name, values in serial.items():
+            assert parallel[name].dtype == values.dtype, (threads, name)
+            assert np.array_equal(parallel[name], values), (threads, name)
 
 
 def test_vector_reset_seed_list_and_mask() -> None:

@@ -112,8 +112,9 @@ def test_time_progress_bar_and_digits() -> None:
 
 
 def test_non_finite_state_still_renders() -> None:
+    # Non-finite entries are drawn as zeros: the arm and the target level, no torque, t = 0.
     frame = render_frame([np.nan, np.inf, 0, 0, 0, 0, np.inf, -np.inf, np.nan], GEOMETRY, 64)
-    assert frame.shape == (64, 64, 3)
+    assert np.array_equal(frame, render_frame(state(), GEOMETRY, 64))
 
 
 def test_bad_arguments() -> None:
@@ -223,9 +224,28 @@ def test_human_mode_draws_a_figure_off_screen() -> None:
 
 
 def test_human_viewer_reopens_after_close() -> None:
+    import matplotlib.pyplot as plt
+
+    before = set(plt.get_fignums())
+
+    def shown() -> list[np.ndarray]:
+        """The image of every figure the viewer has open."""
+        figures = [plt.figure(n) for n in sorted(set(plt.get_fignums()) - before)]
+        return [np.asarray(image.get_array()) for f in figures for image in f.axes[0].images]
+
     viewer = HumanViewer("test")
-    frame = render_frame(state(), GEOMETRY, 64)
-    viewer.show(frame, fps=100)
+    first = render_frame(state(), GEOMETRY, 64)
+    second = render_frame(state(theta=(1.0, -0.5), t=3.0), GEOMETRY, 64)
+    viewer.show(first, fps=100)
+    [image] = shown()
+    assert np.array_equal(image, first)
+    viewer.show(second, fps=100)  # the same window, the new frame
+    [image] = shown()
+    assert np.array_equal(image, second)
     viewer.close()
-    viewer.show(frame, fps=100)
+    assert shown() == []
+    viewer.show(first, fps=100)  # a new window after close
+    [image] = shown()
+    assert np.array_equal(image, first)
     viewer.close()
+    assert set(plt.get_fignums()) == before

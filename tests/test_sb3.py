@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -245,5 +247,21 @@ def test_vec_monitor_reports_episodes() -> None:
     assert all("episode_metrics" in info for info in infos)
 
 
-def test_hydroarm_namespace() -> None:
-    assert hydroarm.sb3.make_vec_env is make_vec_env
+def test_sb3_is_optional_and_reached_as_hydroarm_sb3() -> None:
+    # A fresh interpreter: this one has imported stable-baselines3 already.
+    script = (
+        "import sys\n"
+        "import hydroarm\n"
+        "assert 'stable_baselines3' not in sys.modules, 'import hydroarm imported SB3'\n"
+        "assert 'hydroarm.sb3' not in sys.modules, 'import hydroarm imported hydroarm.sb3'\n"
+        "import hydroarm.sb3\n"
+        "assert 'stable_baselines3' in sys.modules\n"
+        "venv = hydroarm.sb3.make_vec_env('hydroarm/Tracking-v0', n_envs=2, duration=0.03)\n"
+        "print(type(venv).__module__, type(venv).__name__, venv.num_envs)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["hydroarm.sb3", "HydroarmVecEnv", "2"]
+    assert hydroarm.sb3.__all__ == ["HydroarmVecEnv", "make_vec_env"]
