@@ -221,6 +221,30 @@ def test_resume_after_a_kill_keeps_every_finished_trial(tmp_path: Path) -> None:
     assert again.returncode == 2 and "--resume" in again.stderr
 
 
+def test_asha_stops_trials_early_and_samples_stay_in_their_bounds(tmp_path: Path) -> None:
+    # Six seeds give six different initial policies, so the evaluations differ
+    # and ASHA (keeping the best quarter at each rung) stops some trials.
+    path = _write_sweep(
+        tmp_path,
+        space={"learning_rate": {"loguniform": [1e-4, 1e-3]}},
+        seeds=[0, 1, 2, 3, 4, 5],
+        trial={"timesteps": 128, "cpus": 1},
+        scheduler={"type": "asha", "grace_period": 32, "reduction_factor": 4},
+    )
+    base = yaml.safe_load((tmp_path / "base.yml").read_text())
+    (tmp_path / "base.yml").write_text(yaml.safe_dump({**base, "eval_freq": 32}))
+    out = tmp_path / "out"
+    res = _tune("sweep", str(path), "--out", str(out))
+    assert res.returncode == 0, res.stderr[-3000:]
+    rows = _rows(out / "trials.csv")
+    assert len(rows) == 6 and {r["status"] for r in rows} == {"TERMINATED"}
+    lrs = [float(r["learning_rate"]) for r in rows]
+    assert all(1e-4 <= lr <= 1e-3 for lr in lrs) and len(set(lrs)) == 6
+    steps = [int(r["steps"]) for r in rows]
+    assert max(steps) == 128
+    assert min(steps) < 128, steps  # at least one was stopped at a rung
+
+
 # ---------------------------------------------------------------------------
 # Gains tuning
 
@@ -330,3 +354,29 @@ def test_rllib_with_two_env_runners_uses_both_nodes_and_its_checkpoint_evaluates
         "paper", run.policy, 2, 10_000, control=run.control, overrides={"duration": 0.3}
     )
     assert len(eps) == 2 and all(np.isfinite(e.metrics["tracking_mean_abs"]).all() for e in eps)
+
+
+def test_rllib_in_the_local_env_runner_trains_and_evaluates(tmp_path: Path) -> None:
+    out = tmp_path / "rllib_local"
+    res = subprocess.run(
+        [
+            sys.executable, str(ROOT / "agents" / "rllib_train.py"),
+            "--env", "hydroarm/Tracking-v0",
+            "--num-env-runners", "0", "--envs-per-runner", "4", "--iterations", "2",
+            "--env-kwargs", "duration=0.3",
+            "--ppo", "train_batch_size_per_learner=128", "minibatch_size=64", "num_epochs=1",
+            "--out", str(out),
+        ],
+        capture_output=True, text=True, timeout=240, cwd=ROOT,
+        env={**os.environ, "RAY_ADDRESS": ""},
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    with open(out / "progress.csv", newline="") as f:
+        progress = list(csv.DictReader(f))
+    steps = [int(r["env_steps"]) for r in progress]
+    assert len(steps) == 2 and 128 <= steps[0] and steps[0] + 128 <= steps[1]
+    run = agents_evaluate.load_run(out)
+    assert run.control == "direct"
+    obs = np.zeros((3, 22), dtype=np.float32)
+    a = run.policy(obs)
+    assert a.shape == (3, 2) and np.all(np.abs(a) <= 1.0)
