@@ -113,7 +113,7 @@ def cluster_ratio(folder: Path, trials: int, timesteps: int) -> dict[str, float]
             with open(dest / "trials.csv", newline="") as f:
                 out[f"{nodes}_node_ids"] = len({r["node_id"] for r in csv.DictReader(f)})
         finally:
-            c.shutdown()
+            c.shutdown()  # type: ignore[no-untyped-call]
     out["ratio"] = out["1_node_s"] / out["2_node_s"]
     return out
 
@@ -124,10 +124,19 @@ def rllib_rates(folder: Path, envs: int, iterations: int) -> dict[str, float]:
         dest = folder / f"rllib{runners}"
         _run(
             [
-                "agents/rllib_train.py", "--env", "hydroarm/ResidualTracking-v0",
-                "--num-env-runners", str(runners), "--envs-per-runner", str(envs),
-                "--iterations", str(iterations), "--checkpoint-every", str(iterations),
-                "--out", str(dest),
+                "agents/rllib_train.py",
+                "--env",
+                "hydroarm/ResidualTracking-v0",
+                "--num-env-runners",
+                str(runners),
+                "--envs-per-runner",
+                str(envs),
+                "--iterations",
+                str(iterations),
+                "--checkpoint-every",
+                str(iterations),
+                "--out",
+                str(dest),
             ]  # fmt: skip
         )
         with open(dest / "progress.csv", newline="") as f:
@@ -135,9 +144,9 @@ def rllib_rates(folder: Path, envs: int, iterations: int) -> dict[str, float]:
         out[f"{runners}_runner_sampling_per_s"] = sum(
             float(r["sampled_per_s"]) for r in rows
         ) / len(rows)
-        out[f"{runners}_runner_iteration_per_s"] = sum(
-            float(r["steps_per_s"]) for r in rows
-        ) / len(rows)
+        out[f"{runners}_runner_iteration_per_s"] = sum(float(r["steps_per_s"]) for r in rows) / len(
+            rows
+        )
     out["sampling_ratio"] = out["2_runner_sampling_per_s"] / out["1_runner_sampling_per_s"]
     return out
 
