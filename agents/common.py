@@ -346,3 +346,45 @@ def summarize(episodes: Sequence[Episode]) -> dict[str, Any]:
     m, h = mean_ci(energy)
     out["energy_total"] = {"mean": m, "ci95": h}
     return out
+
+
+def mean_ci_seeds(values: NDArray[np.float64]) -> tuple[float, float]:
+    """Mean and 95 % CI half-width of ``values[seed, episode]`` (the same episodes
+    for every seed): the training seeds' and the episodes' intervals combined,
+    ``h = sqrt(h_seeds² + h_episodes²)``, where ``h_seeds`` is the t-interval of
+    the per-seed means and ``h_episodes`` that of the per-episode means."""
+    x = np.asarray(values, dtype=np.float64)
+    if x.shape[0] == 1:
+        return mean_ci(x[0])
+    _, h_seeds = mean_ci(x.mean(axis=1))
+    _, h_episodes = mean_ci(x.mean(axis=0))
+    return float(x.mean()), math.hypot(h_seeds, h_episodes)
+
+
+def summarize_seeds(runs: Sequence[Sequence[Episode]]) -> dict[str, Any]:
+    """:func:`summarize` of one configuration trained on several seeds, each run
+    on the same episodes: means over seeds and episodes, intervals from
+    :func:`mean_ci_seeds`; ``values`` are the per-episode means over seeds."""
+    if len(runs) == 1:
+        return summarize(runs[0])
+    n = {len(r) for r in runs}
+    if len(n) != 1:
+        raise ValueError(f"the seeds of one row ran different episode counts: {sorted(n)}")
+    out: dict[str, Any] = {"episodes": n.pop(), "seeds": len(runs)}
+    out["diverged"] = sum(e.diverged for r in runs for e in r)
+
+    def grid(f: Callable[[Episode], float]) -> NDArray[np.float64]:
+        return np.array([[f(e) for e in r] for r in runs], dtype=np.float64)
+
+    for name in TABLE_METRICS:
+        per_joint = []
+        for j in range(2):
+            x = grid(lambda e, name=name, j=j: e.metrics[name][j])  # type: ignore[misc]
+            m, h = mean_ci_seeds(x)
+            per_joint.append({"mean": m, "ci95": h, "values": list(x.mean(axis=0))})
+        out[name] = per_joint
+    m, h = mean_ci_seeds(grid(lambda e: sum(e.metrics["tracking_mean_abs"]) / 2))
+    out["tracking_mean_abs_joints"] = {"mean": m, "ci95": h}
+    m, h = mean_ci_seeds(grid(lambda e: sum(e.metrics["energy"])))
+    out["energy_total"] = {"mean": m, "ci95": h}
+    return out

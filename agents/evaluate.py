@@ -62,6 +62,7 @@ from agents.common import (
     parse_kwargs,
     run_episodes,
     summarize,
+    summarize_seeds,
     task_and_control,
     zero_policy,
 )
@@ -399,7 +400,7 @@ def format_table(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: int
         lines.append(
             label.ljust(width)
             + "  ".join(c.ljust(17) for c in cells)
-            + f"  {s['diverged']}/{s['episodes']}"
+            + f"  {s['diverged']}/{s['episodes'] * s.get('seeds', 1)}"
         )
     return "\n".join(lines)
 
@@ -425,7 +426,7 @@ def format_markdown(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: 
         ("peak τ j1 / j2 (N·m)", joints("peak_torque")),
         ("energy j1+j2 (J)", energy),
         ("chattering j1 / j2 (N·m/s)", joints("chattering")),
-        ("diverged", lambda s: f"{s['diverged']}/{s['episodes']}"),
+        ("diverged", lambda s: f"{s['diverged']}/{s['episodes'] * s.get('seeds', 1)}"),
     ]
     lines = [
         f"**{name}** ({episodes} episodes, mean ± 95 % CI)",
@@ -498,16 +499,32 @@ def plot_set(
 
 
 def set_result(labelled: Sequence[tuple[str, list[Episode]]]) -> dict[str, Any]:
-    """The rows, the first-seed traces and the per-episode metrics of one scenario set."""
+    """The rows, the first-seed traces and the per-episode metrics of one scenario set.
+
+    Entries that share a label are the training seeds of one configuration:
+    one row, its intervals over seeds and episodes (:func:`summarize_seeds`).
+    """
+    groups: dict[str, list[list[Episode]]] = {}
+    for label, eps in labelled:
+        groups.setdefault(label, []).append(eps)
     return {
-        "rows": {label: summarize(eps) for label, eps in labelled},
-        "traces": {label: next((e.trace for e in eps if e.trace), {}) for label, eps in labelled},
+        "rows": {label: summarize_seeds(runs) for label, runs in groups.items()},
+        "traces": {
+            label: next((e.trace for e in runs[0] if e.trace), {}) for label, runs in groups.items()
+        },
         "per_episode": {
             label: [
-                {"seed": e.seed, "samples": e.samples, "diverged": e.diverged, "metrics": e.metrics}
+                {
+                    "seed": e.seed,
+                    "run": k,
+                    "samples": e.samples,
+                    "diverged": e.diverged,
+                    "metrics": e.metrics,
+                }
+                for k, eps in enumerate(runs)
                 for e in eps
             ]
-            for label, eps in labelled
+            for label, runs in groups.items()
         },
     }
 

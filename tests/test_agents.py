@@ -251,3 +251,40 @@ def test_run_episodes_uses_one_seed_per_episode() -> None:
     b = run_episodes("hydroarm/Tracking-v0", kw, zero, [3, 2, 1], batch=3)
     assert [e.metrics for e in a] == [e.metrics for e in reversed(b)]
     assert a[0].metrics != a[1].metrics
+
+
+def _episode(seed: int, e1: float, energy: float) -> Any:
+    from agents.common import TABLE_METRICS, Episode
+
+    metrics = {name: [1.0, 1.0] for name in TABLE_METRICS}
+    metrics["tracking_mean_abs"] = [e1, 3 * e1]
+    metrics["energy"] = [energy, 0.0]
+    return Episode(seed=seed, metrics=metrics, diverged=False, steps=10)
+
+
+def test_rows_of_several_seeds_pool_seeds_and_episodes() -> None:
+    from agents.common import mean_ci, mean_ci_seeds
+
+    x = np.array([[1.0, 2.0, 4.0, 3.0], [2.0, 2.5, 5.0, 2.5], [0.5, 1.0, 3.0, 4.5]])
+    m, h = mean_ci_seeds(x)
+    assert m == pytest.approx(x.mean())
+    _, hs = mean_ci(x.mean(axis=1))
+    _, he = mean_ci(x.mean(axis=0))
+    assert h == pytest.approx(np.hypot(hs, he)) and h > max(hs, he)
+    # One seed is the plain interval over episodes.
+    assert mean_ci_seeds(x[:1]) == mean_ci(x[0])
+    runs = [[_episode(10 + k, float(v), 2 * float(v)) for k, v in enumerate(row)] for row in x]
+    labelled = [("learned", r) for r in runs] + [("baseline", runs[0])]
+    result = agents_evaluate.set_result(labelled)
+    row = result["rows"]["learned"]
+    assert row["seeds"] == 3 and row["episodes"] == 4
+    assert row["tracking_mean_abs"][0]["mean"] == pytest.approx(m)
+    assert row["tracking_mean_abs"][0]["ci95"] == pytest.approx(h)
+    assert row["tracking_mean_abs"][1]["mean"] == pytest.approx(3 * m)
+    assert row["tracking_mean_abs_joints"]["mean"] == pytest.approx(2 * m)
+    assert row["energy_total"]["ci95"] == pytest.approx(2 * h)
+    assert len(result["per_episode"]["learned"]) == 12
+    assert {e["run"] for e in result["per_episode"]["learned"]} == {0, 1, 2}
+    assert "seeds" not in result["rows"]["baseline"]
+    with pytest.raises(ValueError, match="episode counts"):
+        agents_evaluate.set_result([("a", runs[0]), ("a", runs[1][:2])])
