@@ -312,6 +312,13 @@ def validate_points(sweep: Sweep) -> None:
             check_keys(config, where)
         except ConfigKeyError as exc:
             raise SweepError(str(exc)) from exc
+        if sweep.scheduler is not None and not (
+            int(config["eval_freq"]) > 0 and int(config["eval_episodes"]) > 0
+        ):
+            raise SweepError(
+                f"{where}: scheduler: ASHA needs evaluations, but eval_freq = "
+                f"{config['eval_freq']} and eval_episodes = {config['eval_episodes']}"
+            )
         task, patch = native_patch(config["env_id"], config.get("env_kwargs") or {})
         text = json.dumps(patch, sort_keys=True)
         if text in checked_env:

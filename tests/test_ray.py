@@ -94,6 +94,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
         ({"trial": {"timesteps": 10, "gpus": 1}}, "unknown key 'gpus'"),
         ({"seeds": []}, "seeds"),
         ({"scheduler": {"type": "pbt"}}, "only 'asha'"),
+        ({"scheduler": {"type": "asha"}, "space": {"eval_freq": {"grid": [0]}}}, "needs evaluat"),
     ],
 )
 def test_a_bad_sweep_file_is_refused_naming_the_key(
