@@ -621,6 +621,53 @@ def verify_baselines(
     return problems
 
 
+def _per_episode_means(entries: Sequence[Mapping[str, Any]], key: str) -> dict[int, float]:
+    """Episode seed → the figure ``key`` (both joints) averaged over a row's runs."""
+    acc: dict[int, list[float]] = {}
+    for e in entries:
+        value = e["metrics"][key]
+        acc.setdefault(int(e["seed"]), []).append(
+            sum(value) / 2 if key == "tracking_mean_abs" else sum(value)
+        )
+    return {seed: float(np.mean(v)) for seed, v in acc.items()}
+
+
+def paired_ratios(
+    per_episode: Mapping[str, Sequence[Mapping[str, Any]]], reference: str
+) -> dict[str, dict[str, tuple[float, float, int, int]]]:
+    """Per row: the per-episode ratio to ``reference``'s of mean |e| (both joints)
+    and of energy: (mean, 95 % CI half-width, episodes where the row is lower, episodes)."""
+    from agents.common import mean_ci
+
+    out: dict[str, dict[str, tuple[float, float, int, int]]] = {}
+    for label, entries in per_episode.items():
+        row: dict[str, tuple[float, float, int, int]] = {}
+        for key, name in (("tracking_mean_abs", "error"), ("energy", "energy")):
+            ref = _per_episode_means(per_episode[reference], key)
+            got = _per_episode_means(entries, key)
+            ratios = [got[s] / ref[s] for s in sorted(ref) if s in got and ref[s] > 0]
+            m, h = mean_ci(ratios)
+            row[name] = (m, h, sum(r < 1 for r in ratios), len(ratios))
+        out[label] = row
+    return out
+
+
+def format_paired(
+    name: str, reference: str, ratios: Mapping[str, Mapping[str, tuple[float, float, int, int]]]
+) -> str:
+    """The paired ratios as a Markdown table."""
+    lines = [
+        f"**{name}**: per-episode ratio to {reference} (mean ± 95 % CI, episodes lower)",
+        "",
+        "| controller | mean \\|e\\| ratio | energy ratio |",
+        "|---|---|---|",
+    ]
+    for label, r in ratios.items():
+        cells = [f"{m:.3f} ± {h:.2g} ({k}/{n})" for m, h, k, n in (r["error"], r["energy"])]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def load_callable(spec: str) -> Callable[[NDArray[np.float32]], Any]:
     """``"package.module:name"`` → that attribute (a policy callable)."""
     import importlib
@@ -684,6 +731,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--verify", action="store_true", help="check baseline rows against hydroarm.evaluate"
     )
+    p.add_argument(
+        "--paired",
+        nargs="+",
+        default=[],
+        metavar="LABEL",
+        help="per-episode ratios of every row's mean |e| and energy to these rows'",
+    )
     return p.parse_args(argv)
 
 
@@ -731,10 +785,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         results["runs"] = [{"label": r.label, "folder": str(r.folder)} for r in runs]
         results["overrides"] = overrides
         args.json.write_text(json.dumps(results, indent=1) + "\n")
+    paired = []
+    for reference in args.paired:
+        for name, data in results["sets"].items():
+            if reference not in data["per_episode"]:
+                print(f"error: --paired {reference!r} is not a row", file=sys.stderr)
+                return 2
+            text = format_paired(name, reference, paired_ratios(data["per_episode"], reference))
+            print(text + "\n")
+            paired.append(text)
     if args.markdown is not None:
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
         tables = [format_markdown(n, d["rows"], args.episodes) for n, d in results["sets"].items()]
-        args.markdown.write_text("\n\n".join(tables) + "\n")
+        args.markdown.write_text("\n\n".join(tables + paired) + "\n")
     if args.plots is not None:
         for name, data in results["sets"].items():
             plot_set(name, data["rows"], data["traces"], args.plots)

@@ -288,3 +288,19 @@ def test_rows_of_several_seeds_pool_seeds_and_episodes() -> None:
     assert "seeds" not in result["rows"]["baseline"]
     with pytest.raises(ValueError, match="episode counts"):
         agents_evaluate.set_result([("a", runs[0]), ("a", runs[1][:2])])
+
+
+def test_paired_ratios_compare_episode_by_episode() -> None:
+    ref = [_episode(10 + k, v, 10.0) for k, v in enumerate([1.0, 2.0, 4.0])]
+    half = [_episode(10 + k, v / 2, 12.0) for k, v in enumerate([1.0, 2.0, 4.0])]
+    mixed = [_episode(10 + k, v, 10.0) for k, v in enumerate([0.5, 4.0, 4.0])]
+    result = agents_evaluate.set_result([("ref", ref), ("half", half), ("mixed", mixed)])
+    ratios = agents_evaluate.paired_ratios(result["per_episode"], "ref")
+    m, h, lower, n = ratios["half"]["error"]
+    assert (m, h, lower, n) == (pytest.approx(0.5), pytest.approx(0.0, abs=1e-12), 3, 3)
+    assert ratios["half"]["energy"][:3] == (pytest.approx(1.2), pytest.approx(0, abs=1e-12), 0)
+    m, _, lower, _ = ratios["mixed"]["error"]
+    assert m == pytest.approx((0.5 + 2.0 + 1.0) / 3) and lower == 1
+    assert ratios["ref"]["error"][:3] == (1.0, 0.0, 0)
+    text = agents_evaluate.format_paired("hard", "ref", ratios)
+    assert "| half | 0.500 ± 0 (3/3) | 1.200 ± 0 (0/3) |" in text
