@@ -214,3 +214,20 @@ def test_bench_quick_prints_every_cell(tmp_path: Path, capsys: pytest.CaptureFix
     for cell in data["cells"]:
         assert cell["calls"] > 0 and cell["seconds"] > 0.0
     assert {t["target"] for t in data["targets"]} == set(TARGETS.values())
+
+
+def test_soak_samples_memory_counts_episodes_and_finds_no_non_finite_output(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from hydroarm.soak import run_soak
+
+    result = run_soak(16 * 200, 16, interval=16 * 50)
+    assert result.env_steps == 16 * 200
+    # 10-step episodes and the next-step autoreset: an episode every 11 calls.
+    assert result.episodes == 16 * (200 // 11)
+    assert result.non_finite == 0
+    assert [s[0] for s in result.samples] == [800, 1600, 2400, 3200]
+    assert all(s[2] > 1.0 for s in result.samples)
+    assert main(["soak", "--steps", "3200", "--num-envs", "16", "--interval", "1600"]) == 0
+    out = capsys.readouterr().out
+    assert "3,200 env-steps, 288 episodes" in out and "non-finite outputs: 0" in out

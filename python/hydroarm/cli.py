@@ -241,7 +241,59 @@ def _run_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS: list[Callable[[_Subparsers], None]] = [_add_simulate, _add_evaluate, _add_bench]
+def _positive_int(text: str) -> int:
+    value = int(float(text))
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
+    return value
+
+
+def _add_soak(subparsers: _Subparsers) -> None:
+    parser = subparsers.add_parser(
+        "soak",
+        help="a long run with frequent resets, reporting memory (RSS) at intervals",
+        description=(
+            "Steps gymnasium.make_vec('hydroarm/ResidualTracking-v0') with 10 ms episodes "
+            "(a reset every 11 calls), the hard set's plant randomisation and sensor noise "
+            "and random actions, and prints the resident set size every --interval "
+            "env-steps, the RSS growth after the first interval, and the count of "
+            "non-finite outputs."
+        ),
+    )
+    parser.add_argument(
+        "--steps", type=_positive_int, default=100_000_000, help="env-steps in all (1e8)"
+    )
+    parser.add_argument("--num-envs", type=_positive_int, default=1024, help="batch size (1024)")
+    parser.add_argument("--threads", type=_positive_int, default=1, help="num_threads (1)")
+    parser.add_argument(
+        "--interval", type=_positive_int, default=10_000_000, help="env-steps between samples"
+    )
+    parser.set_defaults(run=_run_soak)
+
+
+def _run_soak(args: argparse.Namespace) -> int:
+    from hydroarm.soak import format_soak, run_soak
+
+    def progress(sample: tuple[int, float, float]) -> None:
+        print(f"{sample[0]:>14,} env-steps  {sample[1]:>8.1f} s  RSS {sample[2]:8.1f} MiB")
+
+    result = run_soak(
+        args.steps,
+        args.num_envs,
+        num_threads=args.threads,
+        interval=args.interval,
+        progress=progress,
+    )
+    print(format_soak(result))
+    return 1 if result.non_finite else 0
+
+
+_COMMANDS: list[Callable[[_Subparsers], None]] = [
+    _add_simulate,
+    _add_evaluate,
+    _add_bench,
+    _add_soak,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
