@@ -379,7 +379,9 @@ class TrackingEvalCallback(BaseCallback):
             if train_norm is not None:
                 train_norm.save(str(self.best_dir / "vecnormalize.pkl"))
         if self.report is not None:
-            self.report({**self.last, "best_tracking_mean_abs": self.best})
+            self.report(
+                {**self.last, "best_tracking_mean_abs": self.best, "best_energy": self.best_energy}
+            )
         return self.last
 
 
@@ -399,7 +401,8 @@ def train(
 
     ``report``, if given, is called after every evaluation with its figures
     (``timesteps``, ``tracking_mean_abs``, ``energy``, the baseline's, and
-    ``best_tracking_mean_abs``); ``agents/tune.py`` reports them to Ray Tune.
+    ``best_tracking_mean_abs`` with its ``best_energy``); ``agents/tune.py``
+    reports them to Ray Tune.
     """
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)

@@ -391,7 +391,8 @@ def sweep_trial(params: dict[str, Any], *, sweep: Sweep, out: str) -> None:
             {
                 "mean_abs_error": float(last["best_tracking_mean_abs"]),
                 "last_mean_abs_error": float(last["tracking_mean_abs"]),
-                "energy": float(last["energy"]),
+                "energy": float(last["best_energy"]),
+                "last_energy": float(last["energy"]),
                 "steps": int(last["timesteps"]),
                 "node_id": record["node_id"],
             }
