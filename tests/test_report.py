@@ -72,12 +72,12 @@ def test_limiter_bounds_the_torque_and_the_unlimited_peak_is_the_closed_form(
     unlimited = rep.row(f"{PROPOSED}-unlimited")
     assert unlimited.phi_max is None
     assert rep.initial_torque is not None
-    # The closed form of MODEL.md §7 is the run's peak, reached at t = 0.
+    # The closed form of docs/model.md §13 is the run's peak, reached at t = 0.
     np.testing.assert_allclose(rep.initial_torque, unlimited.peak_torque, rtol=1e-9)
     tau0 = results[f"{PROPOSED}-unlimited"].traces["tau"][0]
     np.testing.assert_allclose(tau0, rep.initial_torque, rtol=1e-9)
     assert rep.initial_torque[0] == pytest.approx(74.1, abs=0.05)
-    # MODEL.md: the paper's peak would need Cm ≈ 1.66 or a 0.6 kg payload.
+    # docs/model.md §13: the paper's peak would need Cm ≈ 1.66 or a 0.6 kg payload.
     for torque in rep.initial_torque_variations.values():
         assert torque[0] == pytest.approx(PAPER_PEAK_TORQUE_UNLIMITED, rel=0.01)
 

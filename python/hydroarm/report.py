@@ -86,14 +86,14 @@ MISPRINT_NOTE = (
     "only if FTESO-SMC is 2.7e-4, so the FTESO-SMC row of Table 4 (2.7e-3 / 3e-3) "
     "is misprinted by a factor of 10."
 )
-"""MODEL.md §7's note on the FTESO-SMC row of Table 4."""
+"""docs/model.md §13's note on the FTESO-SMC row of Table 4."""
 
 _MEASURE_NOTE = (
     "Table 4 does not define its 'tracking error'; the measure that matches its "
     "magnitudes is the mean |θd − θ| over the whole run (t0 = 0) at dt_ctrl = 1e-4 s."
 )
 
-# Plant variations that MODEL.md §7 names as reaching the paper's peak torque.
+# Plant variations that docs/model.md §13 names as reaching the paper's peak torque.
 _PEAK_VARIATIONS: tuple[tuple[str, dict[str, float]], ...] = (
     ("Cm = 1.66", {"cm": 1.66}),
     ("a 0.6 kg payload", {"payload_mass": 0.6}),
@@ -111,7 +111,7 @@ def paper_initial_torque(
     """The GFTSMC (or SMC) torque ``τw`` at ``t = 0`` of the paper scenario (N m).
 
     From rest with ``θd = sin t``: ``e = 0``, ``ė = θ̇d(0) = 1`` (every observer
-    estimate starts at 0, so ``x̂̇1 = 0``), hence ``S = 1`` and MODEL.md §4.1
+    estimate starts at 0, so ``x̂̇1 = 0``), hence ``S = 1`` and docs/model.md §10.1
     gives ``τw = Mw(0) (K1 + ε tanh ψ + ϖ)``; without the limiter this is the
     run's torque peak.
     """
@@ -183,7 +183,7 @@ class Reproduction:
     initial_torque: tuple[float, float] | None = None
     """Closed form of the unlimited GFTSMC's t = 0 torque (:func:`paper_initial_torque`)."""
     initial_torque_variations: dict[str, tuple[float, float]] = field(default_factory=dict)
-    """The same with the plant variations that MODEL.md names."""
+    """The same with the plant variations that docs/model.md §13 names."""
 
     def row(self, name: str) -> ConfigRow:
         """The row of configuration ``name``."""

@@ -1,7 +1,7 @@
 //! A baseline controller = observer + law + limiter, with its own nominal
-//! plant model (MODEL.md §5–§6).
+//! plant model (docs/model.md §11–§12).
 //!
-//! One control tick, in the order of MODEL.md §5 (the plant step is the
+//! One control tick, in the order of docs/model.md §11 (the plant step is the
 //! caller's):
 //!
 //! 1. [`Baseline::command`]: observer right-hand side at `(x̂_k, y_k)`, then
@@ -34,7 +34,7 @@ pub enum Velocity {
     Xhat2,
 }
 
-/// The five configurations compared in the paper (MODEL.md §6).
+/// The five configurations compared in the paper (docs/model.md §12).
 pub const PAPER_BASELINES: [&str; 5] = [
     "eso-gftsmc",
     "fteso-smc",
@@ -195,7 +195,7 @@ impl Baseline {
         &self.nominal
     }
 
-    /// Steps 2–3 of MODEL.md §5 up to the law: observer right-hand side and `τw`.
+    /// Steps 2–3 of docs/model.md §11 up to the law: observer right-hand side and `τw`.
     #[inline]
     pub fn command(
         &self,
@@ -265,7 +265,7 @@ impl Baseline {
         self.limiter.apply(tau_w, t)
     }
 
-    /// Step 4 of MODEL.md §5: the observer's Euler step with the applied torque.
+    /// Step 4 of docs/model.md §11: the observer's Euler step with the applied torque.
     #[inline]
     pub fn observe(
         &self,

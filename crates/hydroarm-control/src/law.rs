@@ -1,4 +1,4 @@
-//! Sliding-mode control laws (MODEL.md §4; paper eqs. 48–53, 67, 68).
+//! Sliding-mode control laws (docs/model.md §10; paper eqs. 48–53, 67, 68).
 //!
 //! With `e = θd − x̂1`, `ė = θ̇d − x̂̇1` and `r = p/q`, element-wise:
 //!

@@ -1,4 +1,4 @@
-//! The paper's controllers (MODEL.md §3–§4): extended state observers
+//! The paper's controllers (docs/model.md §9–§10): extended state observers
 //! ([`Eso`], [`FtesoRef29`], [`Fteso`], eq. 22), sliding-mode laws
 //! ([`Gftsmc`] eqs. 48–53, [`Smc`] eq. 67, [`Ftsmc`] eq. 68), the output
 //! [`Limiter`] (eqs. 54–55), and [`Baseline`] = observer + law + limiter with

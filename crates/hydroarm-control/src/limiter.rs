@@ -1,4 +1,4 @@
-//! Output limiter (MODEL.md §4.4; paper eqs. 54–55):
+//! Output limiter (docs/model.md §10.4; paper eqs. 54–55):
 //! `τ = clamp(τw (1 − exp(−μ t)), −φ, φ)` element-wise, `t` the time since
 //! the episode started. The smooth start removes the initial torque spike;
 //! the clamp respects the actuator.

@@ -1,4 +1,4 @@
-//! Element-wise helpers of MODEL.md: `sgn` with `sgn(0) = 0` and `sig^a(x) = |x|^a sgn(x)`.
+//! Element-wise helpers of docs/model.md §9: `sgn` with `sgn(0) = 0` and `sig^a(x) = |x|^a sgn(x)`.
 
 /// Sign with `sgn(0) = 0` (and `sgn(NaN) = NaN`).
 #[inline]

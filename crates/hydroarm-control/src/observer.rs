@@ -1,4 +1,4 @@
-//! Extended state observers (MODEL.md §3; paper eq. 22 and its refs. [28], [29]).
+//! Extended state observers (docs/model.md §9; paper eq. 22 and its refs. [28], [29]).
 //!
 //! Per joint, with `x̃1 = x̂1 − y`:
 //!
@@ -50,7 +50,7 @@ pub struct ObserverRates {
 
 impl ObserverRates {
     /// Forward-Euler step of length `dt` with the input acceleration
-    /// `Mw⁻¹(y) τ` of the torque actually applied (MODEL.md §5 step 4).
+    /// `Mw⁻¹(y) τ` of the torque actually applied (docs/model.md §11 step 4).
     #[inline]
     pub fn euler_step(
         &self,
@@ -539,7 +539,7 @@ mod tests {
             let (xhat, th, w, mean3) = run_on_double_integrator(&obs, 3.0, 1e-4, 30_000);
             assert!((xhat.xhat1 - th).norm() < 1e-5, "{obs:?}");
             assert!((xhat.xhat2 - w).norm() < 1e-2, "{obs:?}");
-            // x̂3 rides a small discrete limit cycle (MODEL.md §5); its mean converges.
+            // x̂3 rides a small discrete limit cycle (docs/model.md §11); its mean converges.
             assert!((xhat.xhat3 - Vector2::repeat(3.0)).norm() < 2.0, "{obs:?}");
             assert!(
                 (mean3 - Vector2::repeat(3.0)).norm() < 0.05,

@@ -1,5 +1,5 @@
 //! Closed-loop simulation of a baseline on a scenario, with traces and the
-//! metrics of MODEL.md §7: the paper's experiment.
+//! metrics of docs/model.md §13: the paper's experiment.
 //!
 //! It runs the kernel of [`crate::tick`], the same one every environment of
 //! [`crate::VecEnv`] runs, so a residual environment with zero actions

@@ -1,10 +1,10 @@
 //! Closed-loop simulation and the vectorised RL environment of the two-link
 //! underwater manipulator.
 //!
-//! - [`tick`]: the one control tick of MODEL.md §5 (measure, observe,
+//! - [`tick`]: the one control tick of docs/model.md §11 (measure, observe,
 //!   command, limit, observer step, plant RK4), shared by everything below.
 //! - [`evaluate()`]: a baseline on a scenario, with traces and the metrics of
-//!   MODEL.md §7 (the paper's experiment).
+//!   docs/model.md §13 (the paper's experiment).
 //! - [`VecEnv`]: N environments stepped together, direct or residual control
 //!   over a baseline, with observations, rewards, termination, autoreset and
 //!   episode metrics.

@@ -1,4 +1,4 @@
-//! Closed-loop metrics (MODEL.md §7).
+//! Closed-loop metrics (docs/model.md §13).
 //!
 //! Samples are the control ticks in `[t0, T]`, observer estimates taken
 //! before their update at that tick. Per joint: mean, RMS and max of
@@ -264,7 +264,7 @@ impl MetricsAccumulator {
     }
 }
 
-/// The metrics of MODEL.md §7, each per joint.
+/// The metrics of docs/model.md §13, each per joint.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Metrics {
     /// Number of samples (control ticks).

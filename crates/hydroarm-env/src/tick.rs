@@ -1,4 +1,4 @@
-//! The one closed-loop control tick (MODEL.md §5), shared by [`crate::evaluate`]
+//! The one closed-loop control tick (docs/model.md §11), shared by [`crate::evaluate`]
 //! and [`crate::VecEnv`], so that both give the same bits.
 //!
 //! The tick steps a [`Block`] of `L` loops at once, one lane each, in the
@@ -24,7 +24,7 @@ use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::error::{check, invalid, Result};
+use crate::error::{check, check_in, invalid, Result};
 use crate::metrics::SampleLanes;
 
 /// The evolving state of one closed loop.
@@ -193,17 +193,23 @@ impl LoopSettings {
 
 /// The checks every closed-loop configuration shares.
 pub(crate) fn check_loop_fields(dt_ctrl: f64, n_sub: u32, sensor_noise: f64) -> Result<()> {
-    check("dt_ctrl", dt_ctrl, dt_ctrl > 0.0, "must be positive")?;
-    if n_sub == 0 {
-        return Err(invalid("n_sub", 0, "must be at least 1"));
+    check_in("dt_ctrl", dt_ctrl, DT_CTRL.0, DT_CTRL.1, "s")?;
+    if !(1..=MAX_N_SUB).contains(&n_sub) {
+        return Err(invalid(
+            "n_sub",
+            n_sub,
+            &format!("must be in [1, {MAX_N_SUB}]"),
+        ));
     }
-    check(
-        "sensor_noise",
-        sensor_noise,
-        sensor_noise >= 0.0,
-        "must not be negative",
-    )
+    check_in("sensor_noise", sensor_noise, 0.0, MAX_SENSOR_NOISE, "rad")
 }
+
+/// The domain of `dt_ctrl` (s): 1 µs to 0.1 s.
+pub const DT_CTRL: (f64, f64) = (1e-6, 0.1);
+/// The most RK4 steps per control tick.
+pub const MAX_N_SUB: u32 = 1000;
+/// The largest sensor-noise standard deviation (rad).
+pub const MAX_SENSOR_NOISE: f64 = 0.1;
 
 /// Everything observed at one tick, before the plant moves.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,4 +1,4 @@
-//! The paper scenario (MODEL.md §6–§7) closed loop: accuracy of the proposed
+//! The paper scenario (docs/model.md §12–§13) closed loop: accuracy of the proposed
 //! controller, its comparisons, the limiter, and the execution order.
 
 use hydroarm_control::{Baseline, BaselineConfig, LawKind, ObserverKind, SlidingModeParams};
@@ -111,7 +111,7 @@ fn same_seed_gives_identical_traces() {
 }
 
 /// Rebuilds every tick of a run from its own trace with the parts of the
-/// controller, in the order of MODEL.md §5, and demands the same numbers.
+/// controller, in the order of docs/model.md §11, and demands the same numbers.
 #[test]
 fn traces_follow_the_execution_order() {
     let config = EvaluateConfig {

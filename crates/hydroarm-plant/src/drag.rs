@@ -1,4 +1,4 @@
-//! Closed-form strip-theory drag integrals (MODEL.md §1.3, paper eqs. 3–9).
+//! Closed-form strip-theory drag integrals (docs/model.md §4.1, paper eqs. 3–9).
 //!
 //! Link 2's normal velocity is linear along the link, `v(s) = a + b s`. The drag
 //! torques need `I_k = ∫₀ᴸ s^k |v(s)| v(s) ds` for `k = 0, 1`. Where `v` keeps its

@@ -1,4 +1,4 @@
-//! The equation of motion of the arm in water (MODEL.md §1, paper eqs. 1–19).
+//! The equation of motion of the arm in water (docs/model.md §1–§5, paper eqs. 1–19).
 //!
 //! ```text
 //! Mw(θ) θ̈ + C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ) = τ + d_w          (eq. 17)
@@ -300,7 +300,7 @@ impl<const L: usize> Model<L> {
     }
 
     /// The lumped disturbance the observers estimate,
-    /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (MODEL.md §3).
+    /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (docs/model.md §5).
     #[inline(always)]
     pub fn lumped_disturbance(&self, state: &StateLanes<L>, d: &Pair<L>) -> Pair<L> {
         let trig = Trig::new(state.theta[0], state.theta[1]);
@@ -494,7 +494,7 @@ impl Plant {
     }
 
     /// The lumped disturbance the observers estimate,
-    /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (MODEL.md §3).
+    /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (docs/model.md §5).
     pub fn lumped_disturbance(&self, state: &State, d: &Vector2<f64>) -> Vector2<f64> {
         vector(
             self.model

@@ -1,4 +1,4 @@
-//! Physical parameters of the arm and the water (MODEL.md §1, paper Table 1).
+//! Physical parameters of the arm and the water (docs/model.md §1 and §7, paper Table 1).
 
 use serde::{Deserialize, Serialize};
 

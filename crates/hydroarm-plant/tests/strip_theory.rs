@@ -1,5 +1,5 @@
 //! The closed-form water terms against the strip-theory integrals of
-//! MODEL.md §1.3 evaluated by adaptive quadrature.
+//! docs/model.md §4 evaluated by adaptive quadrature.
 //!
 //! The oracle knows only where each point of each link is (`common::point`):
 //! the normal velocity `v_n(s)` and the virtual displacement `∂p/∂θ_j` of a

@@ -1,4 +1,4 @@
-//! External disturbance torques `d_w(t)` on the joints, N·m (MODEL.md §2).
+//! External disturbance torques `d_w(t)` on the joints, N·m (docs/model.md §8).
 //!
 //! - `none`: `d = 0`.
 //! - `paper`: `d = [sin(0.2π t), sin(0.4π t)]` (the paper's simulation).

@@ -1,5 +1,5 @@
 //! Seeded reference trajectories and disturbance torques for the hydroarm
-//! environments (MODEL.md §2; Wang et al., J. Mar. Sci. Eng. 2025, 13(6), 1038).
+//! environments (docs/model.md §8; Wang et al., J. Mar. Sci. Eng. 2025, 13(6), 1038).
 //!
 //! The paper's scenario is `θd(t) = [sin t, sin t]` rad under
 //! `d_w(t) = [sin(0.2π t), sin(0.4π t)]` N·m. Beyond it, [`ReferenceConfig`]

@@ -1,4 +1,4 @@
-//! Reference trajectories `θd(t)` with exact `θ̇d`, `θ̈d` (MODEL.md §2).
+//! Reference trajectories `θd(t)` with exact `θ̇d`, `θ̈d` (docs/model.md §8).
 //!
 //! - `paper`: `θd = [sin t, sin t]`, `θ̇d = [cos t, cos t]`, `θ̈d = −θd` (the
 //!   paper's simulation, §5).
