@@ -8,7 +8,7 @@ use hydroarm_plant::PlantParams;
 use hydroarm_scenario::{DisturbanceConfig, ReferenceConfig, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check, invalid, Result};
+use crate::error::{check, check_in, invalid, Result};
 
 /// How the agent's action becomes the commanded torque.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -111,6 +111,13 @@ impl InstructionSet {
         }
     }
 }
+
+/// The most control ticks per agent step.
+pub const MAX_FRAME_SKIP: u32 = 1_000_000;
+/// The longest episode (s).
+pub const MAX_DURATION: f64 = 1e5;
+/// The most agent steps per episode.
+pub const MAX_EPISODE_STEPS: f64 = 1e9;
 
 /// A closed range `[lo, hi]` drawn uniformly once per episode.
 pub type Range = [f64; 2];
@@ -347,35 +354,44 @@ impl EnvConfig {
         }
     }
 
-    /// Checks every field; the error names the field (as a dotted path) and the value.
+    /// Checks every field against its domain; the error names the field (as a
+    /// dotted path), the value and the domain. The domains (units as in the
+    /// field docs): `dt_ctrl` in [1e-6, 0.1] s, `frame_skip` in [1, 1e6],
+    /// `n_sub` in [1, 1000], `duration` in (0, 1e5] s with at most 1e9 agent
+    /// steps, `residual_scale` in [0, 1e3] N·m, `sensor_noise` in [0, 0.1] rad,
+    /// `max_error` in (0, 100] rad, the observation scales in [1e-9, 1e9],
+    /// `reward.e_scale` in [1e-9, 1e3] rad, `reward.w_u` and `reward.w_da` in
+    /// [0, 1e6], `initial_state.theta` within ±2π rad and
+    /// `initial_state.theta_dot` within ±100 rad/s; the plant, nominal model,
+    /// baseline parameters and scenario generators by their own validation.
     pub fn validate(&self) -> Result<()> {
         crate::tick::check_loop_fields(self.dt_ctrl, self.n_sub, self.sensor_noise)?;
-        check(
-            "dt_ctrl",
-            self.dt_ctrl,
-            self.dt_ctrl <= 0.1,
-            "must be at most 0.1 s",
-        )?;
-        if self.frame_skip == 0 {
-            return Err(invalid("frame_skip", 0, "must be at least 1"));
+        if !(1..=MAX_FRAME_SKIP).contains(&self.frame_skip) {
+            return Err(invalid(
+                "frame_skip",
+                self.frame_skip,
+                &format!("must be in [1, {MAX_FRAME_SKIP}]"),
+            ));
         }
         check(
             "duration",
             self.duration,
-            self.duration > 0.0,
-            "must be positive",
+            self.duration > 0.0 && self.duration <= MAX_DURATION,
+            "must be in (0, 1e5] s",
         )?;
+        let steps = self.duration / (self.dt_ctrl * self.frame_skip as f64);
         check(
-            "residual_scale",
-            self.residual_scale,
-            self.residual_scale >= 0.0,
-            "must not be negative",
+            "duration",
+            self.duration,
+            steps <= MAX_EPISODE_STEPS,
+            "must be at most 1e9 agent steps (duration / (dt_ctrl · frame_skip))",
         )?;
+        check_in("residual_scale", self.residual_scale, 0.0, 1e3, "N·m")?;
         check(
             "max_error",
             self.max_error,
-            self.max_error > 0.0,
-            "must be positive",
+            self.max_error > 0.0 && self.max_error <= 100.0,
+            "must be in (0, 100] rad",
         )?;
         let o = &self.observation;
         for (field, v) in [
@@ -385,17 +401,25 @@ impl EnvConfig {
             ("observation.acceleration_scale", o.acceleration_scale),
             ("observation.disturbance_scale", o.disturbance_scale),
         ] {
-            check(field, v, v > 0.0, "must be positive")?;
+            check_in(field, v, 1e-9, 1e9, "")?;
         }
         let r = &self.reward;
-        check(
-            "reward.e_scale",
-            r.e_scale,
-            r.e_scale > 0.0,
-            "must be positive",
-        )?;
-        check("reward.w_u", r.w_u, r.w_u >= 0.0, "must not be negative")?;
-        check("reward.w_da", r.w_da, r.w_da >= 0.0, "must not be negative")?;
+        check_in("reward.e_scale", r.e_scale, 1e-9, 1e3, "rad")?;
+        check_in("reward.w_u", r.w_u, 0.0, 1e6, "")?;
+        check_in("reward.w_da", r.w_da, 0.0, 1e6, "")?;
+        let tau = std::f64::consts::TAU;
+        for (field, r, bound) in [
+            ("initial_state.theta", self.initial_state.theta, tau),
+            (
+                "initial_state.theta_dot",
+                self.initial_state.theta_dot,
+                100.0,
+            ),
+        ] {
+            for (k, v) in r.into_iter().enumerate() {
+                check_in(&format!("{field}[{k}]"), v, -bound, bound, "")?;
+            }
+        }
         let range = |field: &str, r: Range| -> Result<()> {
             check(&format!("{field}[0]"), r[0], true, "")?;
             check(

@@ -52,3 +52,18 @@ pub(crate) fn check(field: &str, value: f64, ok: bool, reason: &str) -> Result<(
         Ok(())
     }
 }
+
+/// Checks that `value` is finite and within `[lo, hi]`; the message gives the domain.
+pub(crate) fn check_in(field: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<()> {
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    check(
+        field,
+        value,
+        (lo..=hi).contains(&value),
+        &format!("must be in [{lo:e}, {hi:e}]{unit}"),
+    )
+}

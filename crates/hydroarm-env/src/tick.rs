@@ -24,7 +24,7 @@ use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::error::{check, check_in, invalid, Result};
+use crate::error::{check_in, invalid, Result};
 use crate::metrics::SampleLanes;
 
 /// The evolving state of one closed loop.

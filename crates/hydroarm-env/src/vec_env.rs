@@ -857,12 +857,25 @@ fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: &StepTotals
         action_rate,
     ]);
     s.prev_action[i] = a;
+    // The second line behind the config's domains: an observation or a reward
+    // that would not be finite ends the episode as a divergence, and the
+    // outputs carry zeros in its place.
+    let obs_finite = write_observation(shared, s, i, false);
+    let reward_finite = s.rewards[i].is_finite();
+    if !reward_finite {
+        s.rewards[i] = 0.0;
+        s.reward_terms[REWARD_TERMS * i..REWARD_TERMS * (i + 1)].fill(0.0);
+    }
+    let divergence = if divergence == Divergence::None && !(obs_finite && reward_finite) {
+        Divergence::NonFinite
+    } else {
+        divergence
+    };
     let terminated = divergence != Divergence::None;
     let truncated = !terminated && s.steps[i] >= shared.episode_steps;
     s.terminated[i] = terminated;
     s.truncated[i] = truncated;
     s.diverged[i] = divergence as u8;
-    write_observation(shared, s, i, false);
     if terminated || truncated {
         s.finished[i] = s.metrics[i].finish();
         s.phase[i] = Phase::Ended;
@@ -890,8 +903,10 @@ fn to_f32(x: f64) -> f32 {
     x.clamp(-1e30, 1e30) as f32
 }
 
-/// Writes environment `i`'s observation (into `final_obs` if `final_slot`) and its render state.
-fn write_observation(shared: &Shared, s: &mut Slots<'_>, i: usize, final_slot: bool) {
+/// Writes environment `i`'s observation (into `final_obs` if `final_slot`) and
+/// its render state; returns whether every feature was finite (a non-finite
+/// one is written as 0).
+fn write_observation(shared: &Shared, s: &mut Slots<'_>, i: usize, final_slot: bool) -> bool {
     let o = &shared.config.observation;
     let lane = &s.lanes[i];
     let t = lane.tick as f64 * shared.settings.dt_ctrl;
@@ -924,8 +939,11 @@ fn write_observation(shared: &Shared, s: &mut Slots<'_>, i: usize, final_slot: b
         features[11][j] = lane.state.theta[j] / o.angle_scale;
         features[12][j] = lane.state.theta_dot[j] / o.velocity_scale;
     }
+    let mut finite = true;
     for (k, v) in buf.iter_mut().enumerate() {
-        *v = to_f32(features[k / 2][k % 2]);
+        let x = features[k / 2][k % 2];
+        finite &= x.is_finite();
+        *v = if x.is_finite() { to_f32(x) } else { 0.0 };
     }
     let tau = s.last_tau[i];
     let st = &lane.state;
@@ -940,4 +958,5 @@ fn write_observation(shared: &Shared, s: &mut Slots<'_>, i: usize, final_slot: b
         tau[1],
         t,
     ]);
+    finite
 }

@@ -534,3 +534,70 @@ fn invalid_config_names_the_field() {
         assert!(msg.contains(field), "{msg}");
     }
 }
+
+#[test]
+fn values_outside_their_domain_are_refused_naming_field_and_domain() {
+    let mut huge_theta = EnvConfig::default();
+    huge_theta.initial_state.theta = [-0.05, 1e300];
+    let mut huge_scale = EnvConfig::default();
+    huge_scale.observation.error_scale = 1e-300;
+    let cases: [(EnvConfig, &str, &str); 8] = [
+        (
+            EnvConfig {
+                sensor_noise: 1e300,
+                ..EnvConfig::default()
+            },
+            "sensor_noise",
+            "[0e0, 1e-1] rad",
+        ),
+        (
+            EnvConfig {
+                dt_ctrl: 5e-324,
+                ..EnvConfig::default()
+            },
+            "dt_ctrl",
+            "[1e-6, 1e-1] s",
+        ),
+        (
+            EnvConfig {
+                frame_skip: 2_000_000,
+                ..EnvConfig::default()
+            },
+            "frame_skip",
+            "[1, 1000000]",
+        ),
+        (
+            EnvConfig {
+                n_sub: 5000,
+                ..EnvConfig::default()
+            },
+            "n_sub",
+            "[1, 1000]",
+        ),
+        (
+            EnvConfig {
+                duration: 1e9,
+                ..EnvConfig::default()
+            },
+            "duration",
+            "(0, 1e5] s",
+        ),
+        (
+            EnvConfig {
+                duration: 1e5,
+                dt_ctrl: 1e-6,
+                frame_skip: 1,
+                ..EnvConfig::default()
+            },
+            "duration",
+            "at most 1e9 agent steps",
+        ),
+        (huge_theta, "initial_state.theta[1]", "[-6.28"),
+        (huge_scale, "observation.error_scale", "[1e-9, 1e9]"),
+    ];
+    for (config, field, domain) in cases {
+        let err = VecEnv::new(config, 1).expect_err(field).to_string();
+        assert!(err.contains(&format!("`{field}`")), "{field}: {err}");
+        assert!(err.contains(domain), "{field}: {err}");
+    }
+}
