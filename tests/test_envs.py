@@ -255,8 +255,7 @@ def test_thread_count_does_not_change_results(control: str) -> None:
             if "episode_metrics" in infos:
                 trace["ended"].append(infos["_episode_metrics"])
                 trace["tracking_rms"].append(infos["episode_metrics"]["tracking_rms"])
-        state = np.array([envs.state(i) for i in range(n)])
-        return {"state": state} | {name: np.array(values) for name, values in trace.items()}
+        return {"state": envs.state} | {name: np.array(values) for name, values in trace.items()}
 
     serial = run(1)
     # Every environment ended an episode (direct control with random actions
@@ -270,6 +269,27 @@ def test_thread_count_does_not_change_results(control: str) -> None:
         for name, values in serial.items():
             assert parallel[name].dtype == values.dtype, (threads, name)
             assert np.array_equal(parallel[name], values), (threads, name)
+
+
+def test_vector_state_and_plant_params_are_the_batch() -> None:
+    randomize = {"cd": [0.8, 1.6], "payload_mass": [0.0, 0.5]}
+    envs = TrackingVectorEnv(num_envs=3, randomize=randomize, **SHORT)
+    envs.reset(seed=7)
+    envs.step(actions_for(1, 3)[0])
+    state, params = envs.state, envs.plant_params
+    assert state.shape == (3, 4) and state.dtype == np.float64
+    assert isinstance(params, tuple) and len(params) == 3
+    assert len({p.cd for p in params}) == 3  # randomised per environment
+    for i in range(3):
+        # Environment i is a single environment seeded 7 + i.
+        single = make("hydroarm/Tracking-v0", randomize=randomize)
+        single.reset(seed=7 + i)
+        single.step(actions_for(1, 3)[0, i])
+        assert np.array_equal(state[i], single.state) and params[i] == single.plant_params
+        assert np.array_equal(envs.state_of(i), state[i])
+        assert envs.plant_params_of(i) == params[i]
+    state[:] = 0.0  # a copy
+    assert not np.array_equal(envs.state, state)
 
 
 def test_vector_reset_seed_list_and_mask() -> None:
@@ -524,12 +544,12 @@ def test_non_finite_action_raises_and_changes_nothing(bad: float) -> None:
 def test_non_finite_action_in_a_batch_changes_no_environment() -> None:
     envs = TrackingVectorEnv(num_envs=3, **SHORT)
     envs.reset(seed=0)
-    before = [envs.state(i) for i in range(3)]
+    before = envs.state
     actions = np.zeros((3, 2))
     actions[2, 1] = np.nan
     with pytest.raises(ValueError, match=r"actions\[2, 1\]"):
         envs.step(actions)
-    assert all(np.array_equal(envs.state(i), before[i]) for i in range(3))
+    assert np.array_equal(envs.state, before)
 
 
 @pytest.mark.parametrize("shape", [(3,), (1, 2), (), (2, 1)])

@@ -138,7 +138,8 @@ def test_attributes_and_methods() -> None:
     params = venv.get_attr("plant_params")
     assert len({p.cd for p in params}) == 3  # randomised per environment
     assert venv.env_method("plant_params", indices=[1]) == [params[1]]
-    assert venv.get_attr("state", indices=[2])[0].shape == (4,)
+    assert params == list(venv.env.plant_params)
+    assert np.array_equal(venv.get_attr("state", indices=[2])[0], venv.env.state[2])
     assert venv.env_method("get_wrapper_attr", "episode_steps") == [50, 50, 50]
     assert venv.has_attr("config") and not venv.has_attr("bogus")
     with pytest.raises(AttributeError, match="supported"):

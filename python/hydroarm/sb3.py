@@ -247,13 +247,13 @@ class HydroarmVecEnv(VecEnv):
         if name == "metadata":
             return dict(env.metadata)
         if name == "plant_params":
-            return env.plant_params(i)
+            return env.plant_params_of(i)
         if name == "render_mode":
             return env.render_mode
         if name == "spec":
             return env.spec
         if name == "state":
-            return env.state(i)
+            return env.state_of(i)
         if name == "task":
             return env.task
         raise AttributeError(

@@ -736,12 +736,23 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
 
     # -- the batch (see _NativeBatch) ------------------------------------------
 
-    def state(self, index: int) -> NDArray[np.float64]:
-        """The true state ``[θ1, θ2, θ̇1, θ̇2]`` of environment ``index``."""
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """The true states ``[θ1, θ2, θ̇1, θ̇2]``, one row per environment: ``(num_envs, 4)``."""
+        native = self._native
+        return np.array([native.state(i) for i in range(self.num_envs)], dtype=np.float64)
+
+    @property
+    def plant_params(self) -> tuple[PlantParams, ...]:
+        """The true plant of each environment's episode (after randomisation)."""
+        return tuple(self.plant_params_of(i) for i in range(self.num_envs))
+
+    def state_of(self, index: int) -> NDArray[np.float64]:
+        """The true state ``[θ1, θ2, θ̇1, θ̇2]`` of environment ``index`` alone."""
         return np.array(self._native.state(index), dtype=np.float64)
 
-    def plant_params(self, index: int) -> PlantParams:
-        """The true plant of environment ``index``'s episode (after randomisation)."""
+    def plant_params_of(self, index: int) -> PlantParams:
+        """The true plant of environment ``index``'s episode alone (after randomisation)."""
         return PlantParams(**json.loads(self._native.plant_params(index)))
 
     def episode_metrics(self, index: int) -> dict[str, list[float]]:
