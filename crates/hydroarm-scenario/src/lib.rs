@@ -32,6 +32,7 @@ mod quintic;
 mod range;
 mod reference;
 mod rng;
+mod sample;
 mod scenario;
 mod sines;
 
@@ -44,8 +45,9 @@ pub use nalgebra::Vector2;
 pub use quintic::QuinticSpline;
 pub use range::UniformRange;
 pub use reference::{
-    MultiSineConfig, PointToPointConfig, RandomSplineConfig, RefSample, Reference, ReferenceConfig,
+    MultiSineConfig, PointToPointConfig, RandomSplineConfig, Reference, ReferenceConfig,
 };
 pub use rng::{stream_rng, ScenarioRng};
+pub use sample::RefSample;
 pub use scenario::{Scenario, ScenarioConfig};
 pub use sines::{SineOscillator, SineSum};

@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector2;
 
-use crate::reference::RefSample;
+use crate::sample::RefSample;
 
 /// Power coefficients (local time) of the quintic Hermite segment from
 /// `(p0, v0, a0)` to `(p1, v1, a1)` over `duration > 0`.

@@ -8,8 +8,9 @@ use crate::disturbance::{
 };
 use crate::error::Result;
 use crate::range::UniformRange;
-use crate::reference::{RandomSplineConfig, RefSample, Reference, ReferenceConfig};
+use crate::reference::{RandomSplineConfig, Reference, ReferenceConfig};
 use crate::rng::{child_rng, ScenarioRng};
+use crate::sample::RefSample;
 
 /// What an episode tracks and what disturbs it. The `Default` is
 /// [`ScenarioConfig::paper`].
