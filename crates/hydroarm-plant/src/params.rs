@@ -77,37 +77,17 @@ impl Default for PlantParams {
 }
 
 impl PlantParams {
-    /// Checks every field; the error names the first offending field and its value.
+    /// Checks every field against its domain (lengths 0.01–10 m, masses
+    /// 0.01–1000 kg, diameters 1 mm–1 m, ρ 1–2000 kg/m³ below ρ_m 10–25 000
+    /// kg/m³, g 0–30 m/s², Cd 0–10, Cm 0–5, payload 0–100 kg); the error names
+    /// the first offending field, its value and its domain.
     pub fn validate(&self) -> Result<()> {
-        let positive = [
-            ("l1", self.l1),
-            ("l2", self.l2),
-            ("m1", self.m1),
-            ("m2", self.m2),
-            ("d1", self.d1),
-            ("d2", self.d2),
-            ("rho", self.rho),
-            ("rho_m", self.rho_m),
-        ];
-        let non_negative = [
-            ("g", self.g),
-            ("cd", self.cd),
-            ("cm", self.cm),
-            ("payload_mass", self.payload_mass),
-        ];
-        for (field, value) in positive.into_iter().chain(non_negative) {
+        for (field, value, lo, hi, reason) in self.domains() {
             if !value.is_finite() {
                 return Err(invalid(field, value, "must be finite"));
             }
-        }
-        for (field, value) in positive {
-            if value <= 0.0 {
-                return Err(invalid(field, value, "must be positive"));
-            }
-        }
-        for (field, value) in non_negative {
-            if value < 0.0 {
-                return Err(invalid(field, value, "must not be negative"));
+            if !(lo..=hi).contains(&value) {
+                return Err(invalid(field, value, reason));
             }
         }
         if self.rho >= self.rho_m {
@@ -118,6 +98,38 @@ impl PlantParams {
             ));
         }
         Ok(())
+    }
+
+    /// Each numeric field with its domain `[lo, hi]` and the message that states it:
+    /// an arm of a laboratory or work-class scale, in water or any fluid lighter
+    /// than its links.
+    fn domains(&self) -> [(&'static str, f64, f64, f64, &'static str); 12] {
+        [
+            ("l1", self.l1, 0.01, 10.0, "must be in [0.01, 10] m"),
+            ("l2", self.l2, 0.01, 10.0, "must be in [0.01, 10] m"),
+            ("m1", self.m1, 0.01, 1000.0, "must be in [0.01, 1000] kg"),
+            ("m2", self.m2, 0.01, 1000.0, "must be in [0.01, 1000] kg"),
+            ("d1", self.d1, 0.001, 1.0, "must be in [0.001, 1] m"),
+            ("d2", self.d2, 0.001, 1.0, "must be in [0.001, 1] m"),
+            ("rho", self.rho, 1.0, 2000.0, "must be in [1, 2000] kg/m³"),
+            (
+                "rho_m",
+                self.rho_m,
+                10.0,
+                25_000.0,
+                "must be in [10, 25000] kg/m³",
+            ),
+            ("g", self.g, 0.0, 30.0, "must be in [0, 30] m/s²"),
+            ("cd", self.cd, 0.0, 10.0, "must be in [0, 10]"),
+            ("cm", self.cm, 0.0, 5.0, "must be in [0, 5]"),
+            (
+                "payload_mass",
+                self.payload_mass,
+                0.0,
+                100.0,
+                "must be in [0, 100] kg",
+            ),
+        ]
     }
 
     /// Moments of inertia `I_i = m_i (3 r_i² + L_i²) / 12` of the links about their centres.
@@ -154,10 +166,56 @@ mod tests {
     }
 
     #[test]
+    fn a_value_outside_its_domain_is_refused_with_the_domain() {
+        let p = PlantParams {
+            l2: 1e300,
+            ..PlantParams::default()
+        };
+        let err = p.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("`l2`") && err.contains("[0.01, 10] m"),
+            "{err}"
+        );
+        // Both ends of every domain are valid.
+        for k in 0..12 {
+            for end in [2, 3] {
+                let mut p = PlantParams {
+                    rho: 1.0,
+                    ..PlantParams::default()
+                };
+                let (_, _, lo, hi, _) = p.domains()[k];
+                let v = if end == 2 { lo } else { hi };
+                let fields: [&mut f64; 12] = [
+                    &mut p.l1,
+                    &mut p.l2,
+                    &mut p.m1,
+                    &mut p.m2,
+                    &mut p.d1,
+                    &mut p.d2,
+                    &mut p.rho,
+                    &mut p.rho_m,
+                    &mut p.g,
+                    &mut p.cd,
+                    &mut p.cm,
+                    &mut p.payload_mass,
+                ];
+                *fields.into_iter().nth(k).unwrap() = v;
+                if p.rho < p.rho_m {
+                    p.validate().unwrap();
+                }
+            }
+        }
+    }
+
+    #[test]
     fn rejects_each_bad_field_by_name() {
         type Mutation = (&'static str, fn(&mut PlantParams));
-        let cases: [Mutation; 8] = [
+        let cases: [Mutation; 12] = [
             ("l1", |p| p.l1 = 0.0),
+            ("l2", |p| p.l2 = 1e300),
+            ("d2", |p| p.d2 = 5e-324),
+            ("cm", |p| p.cm = 6.0),
+            ("m1", |p| p.m1 = 2000.0),
             ("m2", |p| p.m2 = -1.0),
             ("d1", |p| p.d1 = f64::NAN),
             ("rho_m", |p| p.rho_m = f64::INFINITY),
