@@ -28,7 +28,10 @@ use rand::RngExt;
 use rand_distr::{Exp1, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_duration, Fields, Lower, Result, MAX_PIECES};
+use crate::error::{
+    check_duration, Fields, Lower, Result, MAX_PIECES, MAX_RATE, MAX_TIME, MAX_TORQUE, MIN_TAU_C,
+    PHASE_BOUND, PHASE_DOMAIN, RATE_DOMAIN, TIME_DOMAIN, TORQUE_DOMAIN,
+};
 use crate::range::UniformRange;
 use crate::rng::{child_rng, uniform, ScenarioRng};
 use crate::sines::{SineDraw, SineOscillator, SineSum};
@@ -181,23 +184,43 @@ impl DisturbanceConfig {
             Self::Sines(c) => {
                 f.count("count", c.count)?;
                 f.range("amplitude", c.amplitude, Lower::NonNegative)?;
+                f.range_within("amplitude", c.amplitude, MAX_TORQUE, TORQUE_DOMAIN)?;
                 f.range("frequency", c.frequency, Lower::NonNegative)?;
-                f.range("phase", c.phase, Lower::Any)
+                f.range_within("frequency", c.frequency, MAX_RATE, RATE_DOMAIN)?;
+                f.range("phase", c.phase, Lower::Any)?;
+                f.range_within("phase", c.phase, PHASE_BOUND, PHASE_DOMAIN)
             }
             Self::OrnsteinUhlenbeck(c) => {
                 f.non_negative_pair("sigma", c.sigma)?;
-                f.positive("tau_c", c.tau_c)
+                f.pair_at_most("sigma", c.sigma, MAX_TORQUE, TORQUE_DOMAIN)?;
+                f.positive("tau_c", c.tau_c)?;
+                f.at_most("tau_c", c.tau_c, MAX_TIME, TIME_DOMAIN)?;
+                if c.tau_c < MIN_TAU_C {
+                    return Err(f.error("tau_c", c.tau_c, "must be at least 1e-6 s"));
+                }
+                Ok(())
             }
             Self::Impulses(c) => {
                 f.non_negative("rate", c.rate)?;
+                f.at_most("rate", c.rate, MAX_RATE, RATE_DOMAIN)?;
                 f.range("amplitude", c.amplitude, Lower::Any)?;
+                f.range_within("amplitude", c.amplitude, MAX_TORQUE, TORQUE_DOMAIN)?;
                 f.range("pulse_duration", c.pulse_duration, Lower::Positive)?;
+                f.range_within("pulse_duration", c.pulse_duration, MAX_TIME, TIME_DOMAIN)?;
                 f.probability("step_probability", c.step_probability)
             }
             Self::Bias(c) => {
                 f.range("offset", c.offset, Lower::Any)?;
+                f.range_within("offset", c.offset, MAX_TORQUE, TORQUE_DOMAIN)?;
                 f.range("drift_amplitude", c.drift_amplitude, Lower::NonNegative)?;
-                f.range("drift_frequency", c.drift_frequency, Lower::NonNegative)
+                f.range_within(
+                    "drift_amplitude",
+                    c.drift_amplitude,
+                    MAX_TORQUE,
+                    TORQUE_DOMAIN,
+                )?;
+                f.range("drift_frequency", c.drift_frequency, Lower::NonNegative)?;
+                f.range_within("drift_frequency", c.drift_frequency, MAX_RATE, RATE_DOMAIN)
             }
             Self::Sum { terms } => terms
                 .iter()
@@ -471,6 +494,35 @@ impl Impulses {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn magnitudes_outside_their_domain_are_refused_with_the_domain() {
+        for (json, field, domain) in [
+            (
+                r#"{"kind": "ornstein_uhlenbeck", "sigma": [0.5, 1e300]}"#,
+                "d.sigma[1]",
+                "1e4 N·m",
+            ),
+            (
+                r#"{"kind": "ornstein_uhlenbeck", "tau_c": 1e-300}"#,
+                "d.tau_c",
+                "1e-6 s",
+            ),
+            (r#"{"kind": "impulses", "rate": 1e9}"#, "d.rate", "1e4"),
+            (
+                r#"{"kind": "sines", "amplitude": [0.0, 1e300]}"#,
+                "d.amplitude[1]",
+                "1e4 N·m",
+            ),
+        ] {
+            let config: DisturbanceConfig = serde_json::from_str(json).unwrap();
+            let err = config.validate_at("d").unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("`{field}`")) && err.contains(domain),
+                "{err}"
+            );
+        }
+    }
     use crate::rng::stream_rng;
 
     fn kinds() -> Vec<DisturbanceConfig> {

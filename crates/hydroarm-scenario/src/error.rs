@@ -102,12 +102,12 @@ impl<'a> Fields<'a> {
         }
     }
 
-    /// A count must be at least 1.
+    /// A count must be in `[1, 1000]`.
     pub(crate) fn count(&self, name: &str, value: usize) -> Result<()> {
-        if value >= 1 {
+        if (1..=MAX_COUNT).contains(&value) {
             Ok(())
         } else {
-            Err(self.error(name, value as f64, "must be at least 1"))
+            Err(self.error(name, value as f64, "must be in [1, 1000]"))
         }
     }
 
@@ -133,6 +133,78 @@ impl<'a> Fields<'a> {
         }
     }
 }
+
+impl Fields<'_> {
+    /// `value` must be finite and at most `hi`; `reason` states the domain.
+    pub(crate) fn at_most(
+        &self,
+        name: &str,
+        value: f64,
+        hi: f64,
+        reason: &'static str,
+    ) -> Result<()> {
+        self.finite(name, value)?;
+        if value <= hi {
+            Ok(())
+        } else {
+            Err(self.error(name, value, reason))
+        }
+    }
+
+    /// Both ends of a range must be within `±bound`; `reason` states the domain.
+    pub(crate) fn range_within(
+        &self,
+        name: &str,
+        range: UniformRange,
+        bound: f64,
+        reason: &'static str,
+    ) -> Result<()> {
+        for (k, v) in [range.lo, range.hi].into_iter().enumerate() {
+            if v.abs() > bound {
+                return Err(self.error(&format!("{name}[{k}]"), v, reason));
+            }
+        }
+        Ok(())
+    }
+
+    /// Both per-joint values must be at most `hi`; `reason` states the domain.
+    pub(crate) fn pair_at_most(
+        &self,
+        name: &str,
+        value: [f64; 2],
+        hi: f64,
+        reason: &'static str,
+    ) -> Result<()> {
+        for (j, v) in value.into_iter().enumerate() {
+            self.at_most(&format!("{name}[{j}]"), v, hi, reason)?;
+        }
+        Ok(())
+    }
+}
+
+/// The largest disturbance magnitude any generator may produce or be given (N·m).
+pub(crate) const MAX_TORQUE: f64 = 1e4;
+/// The longest time scale of a generator (s).
+pub(crate) const MAX_TIME: f64 = 1e4;
+/// The highest frequency or event rate of a generator (Hz, 1/s).
+pub(crate) const MAX_RATE: f64 = 1e4;
+/// The most terms of a sine sum.
+pub(crate) const MAX_COUNT: usize = 1000;
+/// The largest phase magnitude (rad).
+pub(crate) const PHASE_BOUND: f64 = 1e3;
+/// The shortest Ornstein–Uhlenbeck correlation time (s).
+pub(crate) const MIN_TAU_C: f64 = 1e-6;
+/// The largest reference angle bound (rad).
+pub(crate) const MAX_ANGLE: f64 = std::f64::consts::TAU;
+/// The largest reference rate bound (rad/s).
+pub(crate) const MAX_RATE_BOUND: f64 = 100.0;
+/// The largest reference acceleration bound (rad/s²).
+pub(crate) const MAX_ACCELERATION_BOUND: f64 = 1e4;
+
+pub(crate) const TORQUE_DOMAIN: &str = "must be within ±1e4 N·m";
+pub(crate) const TIME_DOMAIN: &str = "must be at most 1e4 s";
+pub(crate) const RATE_DOMAIN: &str = "must be at most 1e4 (Hz or 1/s)";
+pub(crate) const PHASE_DOMAIN: &str = "must be within ±1e3 rad";
 
 /// Largest number of pre-drawn segments or events one build may create: a
 /// guard against a duration or a rate that would exhaust memory.

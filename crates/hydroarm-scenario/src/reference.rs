@@ -21,7 +21,11 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_duration, Fields, Lower, Result, MAX_PIECES};
+use crate::error::{
+    check_duration, Fields, Lower, Result, MAX_ACCELERATION_BOUND, MAX_ANGLE as MAX_ANGLE_BOUND,
+    MAX_PIECES, MAX_RATE, MAX_RATE_BOUND, MAX_TIME, PHASE_BOUND, PHASE_DOMAIN, RATE_DOMAIN,
+    TIME_DOMAIN,
+};
 use crate::quintic::{
     hermite, segment_within, QuinticSpline, SplineBuilder, REST_PEAK_ACCELERATION,
     REST_PEAK_VELOCITY,
@@ -184,16 +188,42 @@ fn check_bounds(
     max_acceleration: f64,
 ) -> Result<()> {
     f.positive("max_angle", max_angle)?;
+    f.at_most(
+        "max_angle",
+        max_angle,
+        MAX_ANGLE_BOUND,
+        "must be in (0, 2π] rad",
+    )?;
     f.positive("max_velocity", max_velocity)?;
-    f.positive("max_acceleration", max_acceleration)
+    f.at_most(
+        "max_velocity",
+        max_velocity,
+        MAX_RATE_BOUND,
+        "must be in (0, 100] rad/s",
+    )?;
+    f.positive("max_acceleration", max_acceleration)?;
+    f.at_most(
+        "max_acceleration",
+        max_acceleration,
+        MAX_ACCELERATION_BOUND,
+        "must be in (0, 1e4] rad/s²",
+    )
 }
 
 impl MultiSineConfig {
     fn validate_at(&self, f: &Fields<'_>) -> Result<()> {
         f.count("count", self.count)?;
         f.range("amplitude", self.amplitude, Lower::NonNegative)?;
+        f.range_within(
+            "amplitude",
+            self.amplitude,
+            MAX_ANGLE_BOUND,
+            "must be within ±2π rad",
+        )?;
         f.range("frequency", self.frequency, Lower::NonNegative)?;
+        f.range_within("frequency", self.frequency, MAX_RATE, RATE_DOMAIN)?;
         f.range("phase", self.phase, Lower::Any)?;
+        f.range_within("phase", self.phase, PHASE_BOUND, PHASE_DOMAIN)?;
         f.range("offset", self.offset, Lower::Any)?;
         check_bounds(f, self.max_angle, self.max_velocity, self.max_acceleration)?;
         if self.offset.max_abs() >= self.max_angle {
@@ -243,7 +273,13 @@ impl MultiSineConfig {
 impl RandomSplineConfig {
     fn validate_at(&self, f: &Fields<'_>) -> Result<()> {
         check_bounds(f, self.max_angle, self.max_velocity, self.max_acceleration)?;
-        f.range("segment_duration", self.segment_duration, Lower::Positive)
+        f.range("segment_duration", self.segment_duration, Lower::Positive)?;
+        f.range_within(
+            "segment_duration",
+            self.segment_duration,
+            MAX_TIME,
+            TIME_DOMAIN,
+        )
     }
 
     fn build(&self, duration: f64, rng: &mut ScenarioRng) -> Result<QuinticSpline> {
@@ -353,7 +389,9 @@ impl PointToPointConfig {
     fn validate_at(&self, f: &Fields<'_>) -> Result<()> {
         check_bounds(f, self.max_angle, self.max_velocity, self.max_acceleration)?;
         f.range("move_duration", self.move_duration, Lower::Positive)?;
-        f.range("dwell", self.dwell, Lower::NonNegative)
+        f.range_within("move_duration", self.move_duration, MAX_TIME, TIME_DOMAIN)?;
+        f.range("dwell", self.dwell, Lower::NonNegative)?;
+        f.range_within("dwell", self.dwell, MAX_TIME, TIME_DOMAIN)
     }
 
     fn build(&self, duration: f64, rng: &mut ScenarioRng) -> Result<QuinticSpline> {
@@ -480,6 +518,39 @@ impl Reference {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bounds_outside_their_domain_are_refused_with_the_domain() {
+        for (json, field, domain) in [
+            (
+                r#"{"kind": "random_spline", "max_angle": 1e300}"#,
+                "reference.max_angle",
+                "2π",
+            ),
+            (
+                r#"{"kind": "multi_sine", "max_velocity": 1e3}"#,
+                "reference.max_velocity",
+                "100",
+            ),
+            (
+                r#"{"kind": "random_spline", "segment_duration": [1.0, 1e9]}"#,
+                "reference.segment_duration[1]",
+                "1e4 s",
+            ),
+            (
+                r#"{"kind": "multi_sine", "phase": [0.0, 1e9]}"#,
+                "reference.phase[1]",
+                "1e3",
+            ),
+        ] {
+            let config: ReferenceConfig = serde_json::from_str(json).unwrap();
+            let err = config.validate_at("reference").unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("`{field}`")) && err.contains(domain),
+                "{err}"
+            );
+        }
+    }
     use crate::rng::stream_rng;
     use proptest::prelude::*;
 
