@@ -109,7 +109,9 @@ impl Default for SlidingModeParams {
 }
 
 impl SlidingModeParams {
-    /// Checks every field; the error names the field and the value.
+    /// Checks every field against its domain (`k1`, `k2` in (0, 1e5] 1/s,
+    /// `epsilon` and `varpi` in [0, 1e5], `psi` in [0, 1e4], odd `q < p < 2q`
+    /// with `p` at most 99); the error names the field and the value.
     pub fn validate(&self) -> Result<()> {
         for (field, v) in [
             ("k1[0]", self.k1[0]),
@@ -117,16 +119,17 @@ impl SlidingModeParams {
             ("k2[0]", self.k2[0]),
             ("k2[1]", self.k2[1]),
         ] {
-            check(field, v, v > 0.0, "must be positive")?;
+            check(field, v, v > 0.0 && v <= 1e5, "must be in (0, 1e5]")?;
         }
-        for (field, v) in [
-            ("epsilon", self.epsilon),
-            ("psi", self.psi),
-            ("varpi", self.varpi),
+        for (field, v, hi, reason) in [
+            ("epsilon", self.epsilon, 1e5, "must be in [0, 1e5]"),
+            ("psi", self.psi, 1e4, "must be in [0, 1e4]"),
+            ("varpi", self.varpi, 1e5, "must be in [0, 1e5]"),
         ] {
-            check(field, v, v >= 0.0, "must not be negative")?;
+            check(field, v, (0.0..=hi).contains(&v), reason)?;
         }
         let (p, q) = (self.p, self.q);
+        check("p", p as f64, p <= 99, "must be at most 99")?;
         check("p", p as f64, p % 2 == 1, "must be odd")?;
         check("q", q as f64, q % 2 == 1, "must be odd")?;
         check("p", p as f64, q < p && p < 2 * q, "must satisfy q < p < 2q")?;

@@ -43,12 +43,17 @@ pub struct Limiter {
 impl Limiter {
     /// Builds the limiter, switched on or off.
     pub fn new(params: LimiterParams, enabled: bool) -> Result<Self> {
-        check("mu", params.mu, params.mu > 0.0, "must be positive")?;
+        check(
+            "mu",
+            params.mu,
+            params.mu > 0.0 && params.mu <= 1e8,
+            "must be in (0, 1e8] 1/s",
+        )?;
         check(
             "phi_max",
             params.phi_max,
-            params.phi_max > 0.0,
-            "must be positive",
+            params.phi_max > 0.0 && params.phi_max <= 1e4,
+            "must be in (0, 1e4] N·m",
         )?;
         Ok(Self { params, enabled })
     }

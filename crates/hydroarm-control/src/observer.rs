@@ -240,10 +240,16 @@ impl Default for ObserverParams {
 }
 
 impl ObserverParams {
-    /// Checks every field; the error names the field and the value.
+    /// Checks every field against its domain (`k1` in (0, 1e6], `k2` in (0, 1e10],
+    /// `k3` in (0, 1e14], `alpha1..3` in (0, 1], `eta1..3` in [0, 1e4]); the error
+    /// names the field and the value.
     pub fn validate(&self) -> Result<()> {
-        for (field, v) in [("k1", self.k1), ("k2", self.k2), ("k3", self.k3)] {
-            check(field, v, v > 0.0, "must be positive")?;
+        for (field, v, hi, reason) in [
+            ("k1", self.k1, 1e6, "must be in (0, 1e6]"),
+            ("k2", self.k2, 1e10, "must be in (0, 1e10]"),
+            ("k3", self.k3, 1e14, "must be in (0, 1e14]"),
+        ] {
+            check(field, v, v > 0.0 && v <= hi, reason)?;
         }
         for (field, v) in [
             ("alpha1", self.alpha1),
@@ -257,7 +263,7 @@ impl ObserverParams {
             ("eta2", self.eta2),
             ("eta3", self.eta3),
         ] {
-            check(field, v, v >= 0.0, "must not be negative")?;
+            check(field, v, (0.0..=1e4).contains(&v), "must be in [0, 1e4]")?;
         }
         Ok(())
     }
@@ -269,7 +275,7 @@ impl ObserverParams {
     }
 }
 
-/// Linear ESO (paper ref. [28]).
+/// Linear ESO (paper ref. \[28\]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Eso {
     k: [f64; 3],
@@ -296,7 +302,7 @@ impl Observer for Eso {
     }
 }
 
-/// Finite-time ESO of the paper's ref. [29]: `φ1 = φ2 = sig^¾`, `φ3 = sig^½`.
+/// Finite-time ESO of the paper's ref. \[29\]: `φ1 = φ2 = sig^¾`, `φ3 = sig^½`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FtesoRef29 {
     k: [f64; 3],
@@ -443,7 +449,7 @@ impl ObserverKind {
 pub enum AnyObserver {
     /// Linear ESO.
     Eso(Eso),
-    /// FTESO of ref. [29].
+    /// FTESO of ref. \[29\].
     FtesoRef29(FtesoRef29),
     /// FTESO of eq. 22.
     Fteso(Fteso),

@@ -301,7 +301,27 @@ fn configured_baseline_parameters_reproduce_evaluate_with_the_same_parameters() 
 
 #[test]
 fn invalid_baseline_parameters_are_refused_with_their_dotted_path() {
-    let cases: [(EnvConfig, &str); 4] = [
+    let cases: [(EnvConfig, &str); 6] = [
+        (
+            EnvConfig {
+                law_params: SlidingModeParams {
+                    varpi: 1e9,
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "law_params.varpi",
+        ),
+        (
+            EnvConfig {
+                observer_params: ObserverParams {
+                    k1: 1e300,
+                    ..Default::default()
+                },
+                ..EnvConfig::default()
+            },
+            "observer_params.k1",
+        ),
         (
             EnvConfig {
                 observer_params: ObserverParams {
