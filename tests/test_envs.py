@@ -611,7 +611,7 @@ def test_non_numeric_action_is_rejected(bad: Any) -> None:
 
 
 def test_unstable_config_terminates_without_nan() -> None:
-    huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e7, 1e7]}}
+    huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e4, 1e4]}}
     env = make("hydroarm/Tracking-v0", **huge)
     observations, _, infos = rollout(env, 0, np.zeros((50, 2), dtype=np.float32))
     assert infos[-1]["diverged"] == "max_error" and len(infos) < 50
@@ -625,10 +625,13 @@ def test_unstable_config_terminates_without_nan() -> None:
 
 
 def test_overflowing_state_is_reported_non_finite() -> None:
+    # Observer gains at the top of their domain make the unlimited baseline blow
+    # up within one agent step: the state overflows before |e| reaches max_error.
     env = make(
-        "hydroarm/Tracking-v0",
-        disturbance={"kind": "sines", "count": 1, "amplitude": [1e300, 1e300]},
-        max_error=1e308,
+        "hydroarm/ResidualTracking-v0",
+        baseline="fteso-gftsmc-unlimited",
+        observer_params={"k1": 1e6, "k2": 1e10, "k3": 1e14},
+        max_error=100.0,
     )
     observations, rewards, infos = rollout(env, 0, np.zeros((50, 2), dtype=np.float32))
     assert infos[-1]["diverged"] == "non_finite"

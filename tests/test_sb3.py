@@ -92,7 +92,7 @@ def test_episode_end_follows_sb3_conventions() -> None:
 
 
 def test_termination_is_not_a_time_limit() -> None:
-    huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e7, 1e7]}}
+    huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e4, 1e4]}}
     venv = make_vec_env("hydroarm/Tracking-v0", n_envs=2, seed=0, **huge)
     venv.reset()
     _, _, dones, infos = venv.step(np.zeros((2, 2), dtype=np.float32))
