@@ -355,7 +355,7 @@ def evaluate_reference(
 def trace_metrics(
     traces: Mapping[str, NDArray[np.float64]], dt: float, n: int
 ) -> dict[str, list[float]]:
-    """The table's metrics of ``evaluate``'s first ``n`` samples (MODEL.md §7).
+    """The table's metrics of ``evaluate``'s first ``n`` samples (docs/model.md §13).
 
     A test oracle of the native accumulator, bound to it by the baseline
     parity check; only the table's metrics.

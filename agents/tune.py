@@ -630,8 +630,8 @@ k < 10 000) and from the training evaluations' (1 000 000 + i)."""
 OBJECTIVES = ("error", "energy", "constrained")
 
 # name -> (section, field, joint or None, bounds, log scale). The bounds are
-# a factor of 10 either way of the paper's values (MODEL.md Table 3), within
-# each parameter's domain.
+# a factor of 10 either way of the paper's values (its Table 3; docs/model.md
+# §9–§10), within each parameter's domain.
 GAIN_SPACE: dict[str, tuple[str, str, int | None, tuple[float, float], bool]] = {
     "observer.k1": ("observer_params", "k1", None, (18.0, 1800.0), True),
     "observer.k2": ("observer_params", "k2", None, (1688.0, 168_800.0), True),
