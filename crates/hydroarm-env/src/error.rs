@@ -64,6 +64,15 @@ pub(crate) fn check_in(field: &str, value: f64, lo: f64, hi: f64, unit: &str) ->
         field,
         value,
         (lo..=hi).contains(&value),
-        &format!("must be in [{lo:e}, {hi:e}]{unit}"),
+        &format!("must be in [{}, {}]{unit}", bound(lo), bound(hi)),
     )
+}
+
+/// A domain bound as written in the docs: `0.1`, `1e-6`, `1e9`.
+fn bound(x: f64) -> String {
+    if x != 0.0 && (x.abs() >= 1e4 || x.abs() < 1e-3) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }

@@ -568,7 +568,7 @@ fn values_outside_their_domain_are_refused_naming_field_and_domain() {
                 ..EnvConfig::default()
             },
             "sensor_noise",
-            "[0e0, 1e-1] rad",
+            "[0, 0.1] rad",
         ),
         (
             EnvConfig {
@@ -576,7 +576,7 @@ fn values_outside_their_domain_are_refused_naming_field_and_domain() {
                 ..EnvConfig::default()
             },
             "dt_ctrl",
-            "[1e-6, 1e-1] s",
+            "[1e-6, 0.1] s",
         ),
         (
             EnvConfig {
