@@ -278,19 +278,22 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hydroarm_scenario::{DisturbanceConfig, SinesConfig, UniformRange};
+    use hydroarm_control::ObserverParams;
 
     #[test]
     fn a_diverging_run_stops_with_a_flag_and_trimmed_finite_traces() {
-        let huge = DisturbanceConfig::Sines(SinesConfig {
-            count: 1,
-            amplitude: UniformRange::new(1e12, 1e12),
-            ..Default::default()
-        });
+        // Observer gains at the top of their domain make the unlimited
+        // baseline blow up: the state overflows within the first ticks.
         let config = EvaluateConfig {
-            scenario: ScenarioConfig {
-                disturbance: huge,
-                ..ScenarioConfig::paper()
+            baseline: BaselineConfig {
+                limited: false,
+                observer_params: ObserverParams {
+                    k1: 1e6,
+                    k2: 1e10,
+                    k3: 1e14,
+                    ..Default::default()
+                },
+                ..Default::default()
             },
             duration: 5.0,
             ..Default::default()

@@ -401,7 +401,7 @@ fn huge_disturbance_terminates_with_a_flag_and_finite_observations() {
         control: Control::Direct,
         disturbance: DisturbanceConfig::Sines(hydroarm_scenario::SinesConfig {
             count: 1,
-            amplitude: hydroarm_scenario::UniformRange { lo: 1e7, hi: 1e7 },
+            amplitude: hydroarm_scenario::UniformRange { lo: 1e4, hi: 1e4 },
             ..Default::default()
         }),
         ..short(Control::Direct)

@@ -873,12 +873,15 @@ mod tests {
         assert!(DisturbanceConfig::Paper {}
             .build(-1.0, &mut stream_rng(0, 0))
             .is_err());
-        assert!(DisturbanceConfig::Impulses(ImpulsesConfig {
-            rate: 1e9,
+        // The event guard: a rate inside its domain over a long horizon.
+        let err = DisturbanceConfig::Impulses(ImpulsesConfig {
+            rate: 1e4,
             ..Default::default()
         })
         .build(1e3, &mut stream_rng(0, 0))
-        .is_err());
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("too many impulse events"), "{err}");
     }
 
     #[test]
