@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import platform
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -151,20 +150,11 @@ def env_runner_nodes(algo: Any) -> list[str]:
 
 
 def _versions() -> dict[str, str]:
-    import gymnasium
     import ray
-    import torch
 
-    import hydroarm
+    from agents.train import versions
 
-    return {
-        "hydroarm": hydroarm.__version__,
-        "ray": ray.__version__,
-        "torch": str(torch.__version__),
-        "gymnasium": gymnasium.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-    }
+    return {**versions(), "ray": ray.__version__}
 
 
 def train(args: argparse.Namespace) -> dict[str, Any]:

@@ -214,14 +214,17 @@ FUZZ = settings(
 )
 
 
+CASES = {
+    "case": configs(),
+    "num_envs": st.integers(1, 20),
+    "num_threads": st.integers(1, 3),
+    "mode": st.sampled_from(["NEXT_STEP", "SAME_STEP"]),
+    "seed": st.integers(0, 2**32 - 1),
+}
+
+
 @FUZZ
-@given(
-    case=configs(),
-    num_envs=st.integers(1, 20),
-    num_threads=st.integers(1, 3),
-    mode=st.sampled_from(["NEXT_STEP", "SAME_STEP"]),
-    seed=st.integers(0, 2**32 - 1),
-)
+@given(**CASES)
 def test_every_configuration_is_refused_naming_a_field_or_steps_finite(
     case: tuple[dict[str, Any], list[str]], num_envs: int, num_threads: int, mode: str, seed: int
 ) -> None:
@@ -230,13 +233,7 @@ def test_every_configuration_is_refused_naming_a_field_or_steps_finite(
 
 @pytest.mark.slow
 @settings(FUZZ, max_examples=int(os.environ.get("HYDROARM_FUZZ_EXAMPLES", "10000")))
-@given(
-    case=configs(),
-    num_envs=st.integers(1, 20),
-    num_threads=st.integers(1, 3),
-    mode=st.sampled_from(["NEXT_STEP", "SAME_STEP"]),
-    seed=st.integers(0, 2**32 - 1),
-)
+@given(**CASES)
 def test_fuzz_slow(
     case: tuple[dict[str, Any], list[str]], num_envs: int, num_threads: int, mode: str, seed: int
 ) -> None:
