@@ -152,6 +152,7 @@ def rllib_rates(folder: Path, envs: int, iterations: int) -> dict[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--trials", type=int, default=8)
     p.add_argument("--timesteps", type=int, default=2000, help="steps of each tiny trial")

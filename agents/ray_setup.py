@@ -11,6 +11,9 @@ The workers get the code they run through Ray's runtime environment: the
 the worker's own ``pip install "hydroarm[ray]"``. ``HYDROARM_RAY_PIP=1`` also
 asks Ray to install the same hydroarm version on each worker (``pip`` in the
 runtime environment), for clusters whose nodes do not have it yet.
+
+Ray's usage statistics are off (``RAY_USAGE_STATS_ENABLED=0``) unless the
+environment sets that variable itself.
 """
 
 from __future__ import annotations
@@ -76,6 +79,8 @@ def init(address: str | None = None, *, num_cpus: int | None = None) -> str:
     ``num_cpus`` CPUs, default all); otherwise the cluster's ``HOST:PORT``,
     ``ray://HOST:PORT`` or ``auto``.
     """
+    # No usage statistics leave the machine unless the user asks for them.
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
 
     address = address or os.environ.get("RAY_ADDRESS") or None

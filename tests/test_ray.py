@@ -30,6 +30,8 @@ from agents import evaluate as agents_evaluate  # noqa: E402
 from agents import tune as agents_tune  # noqa: E402
 from agents.ray_setup import AddressError, check_address  # noqa: E402
 
+# The simulated cluster and every command run here report no usage statistics.
+os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 ray = pytest.importorskip("ray")
 
 # A tiny SAC residual run: 0.3 s episodes, two environments, no gradient step
