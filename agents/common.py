@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import argparse
 import copy
 import inspect
 import json
@@ -117,6 +118,13 @@ def set_dotted(target: dict[str, Any], key: str, value: Any) -> None:
             node[part] = child
         node = child
     node[parts[-1]] = value
+
+
+def add_key_value_option(parser: argparse.ArgumentParser, flag: str, help: str) -> None:
+    """A ``--flag KEY=VALUE ...`` option (repeatable; parse it with :func:`parse_kwargs`)."""
+    parser.add_argument(
+        flag, nargs="+", default=[], action="extend", metavar="KEY=VALUE", help=help
+    )
 
 
 def parse_kwargs(items: Iterable[str]) -> dict[str, Any]:

@@ -56,6 +56,7 @@ from agents.common import (
     ALGOS,
     TABLE_METRICS,
     Episode,
+    add_key_value_option,
     deep_merge,
     load_yaml,
     native_patch,
@@ -717,13 +718,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=list(hydroarm.PAPER_BASELINES),
         help="baseline rows (default: the paper's five)",
     )
-    p.add_argument(
-        "--env-kwargs",
-        nargs="+",
-        default=[],
-        action="extend",
-        metavar="KEY=VALUE",
-        help="override every set's environment keywords (e.g. duration=2)",
+    add_key_value_option(
+        p, "--env-kwargs", "override every set's environment keywords (e.g. duration=2)"
     )
     p.add_argument("--json", type=Path, help="write the results here")
     p.add_argument("--plots", type=Path, help="write plots into this folder")

@@ -36,7 +36,13 @@ import yaml  # type: ignore[import-untyped]
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from agents.common import ENV_TASKS, ConfigKeyError, parse_kwargs, parse_value
+from agents.common import (
+    ENV_TASKS,
+    ConfigKeyError,
+    add_key_value_option,
+    parse_kwargs,
+    parse_value,
+)
 
 ALGO = "rllib_ppo"
 """The ``algo`` of an RLlib run's ``config.yml``."""
@@ -70,22 +76,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS or local)")
     p.add_argument("--seed", type=int, default=0, help="seed of RLlib and the environments")
     p.add_argument("--checkpoint-every", type=int, default=5, help="iterations between checkpoints")
-    p.add_argument(
-        "--env-kwargs",
-        nargs="+",
-        default=[],
-        action="extend",
-        metavar="KEY=VALUE",
-        help="environment keyword arguments (YAML values, dotted keys)",
-    )
-    p.add_argument(
-        "--ppo",
-        nargs="+",
-        default=[],
-        action="extend",
-        metavar="KEY=VALUE",
-        help=f"PPO settings: {', '.join(PPO_DEFAULTS)}",
-    )
+    add_key_value_option(p, "--env-kwargs", "environment keyword arguments (YAML, dotted keys)")
+    add_key_value_option(p, "--ppo", f"PPO settings: {', '.join(PPO_DEFAULTS)}")
     return p.parse_args(argv)
 
 

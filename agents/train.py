@@ -54,6 +54,7 @@ from agents.common import (
     ALGOS,
     CONFIG_DIR,
     ConfigKeyError,
+    add_key_value_option,
     check_keys,
     deep_merge,
     default_config_path,
@@ -98,21 +99,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--timesteps", dest="n_timesteps", type=int, help="total agent steps")
     p.add_argument("--n-envs", dest="n_envs", type=int, help="training environments")
     p.add_argument("--seed", type=int, help="seed of the algorithm and the environments")
-    p.add_argument(
+    add_key_value_option(
+        p,
         "--env-kwargs",
-        nargs="+",
-        default=[],
-        action="extend",
-        metavar="KEY=VALUE",
-        help="environment keyword arguments (YAML/JSON values, dotted keys: reward.w_u=0.1)",
+        "environment keyword arguments (YAML/JSON values, dotted keys: reward.w_u=0.1)",
     )
-    p.add_argument(
-        "--hyperparams",
-        nargs="+",
-        default=[],
-        action="extend",
-        metavar="KEY=VALUE",
-        help="algorithm hyperparameters overriding the config's (learning_rate=1e-3)",
+    add_key_value_option(
+        p, "--hyperparams", "algorithm hyperparameters overriding the config's (learning_rate=1e-3)"
     )
     p.add_argument("--out", type=Path, help="run folder (default runs/<algo>_<task>_<seed>)")
     p.add_argument("--eval-freq", dest="eval_freq", type=int, help="agent steps between evals")
