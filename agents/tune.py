@@ -128,14 +128,6 @@ class Domain:
             return tune.uniform(*self.values)
         return tune.loguniform(*self.values)
 
-    def candidates(self) -> list[Any]:
-        """Values to validate before any trial runs: every listed value, or both bounds."""
-        return list(self.values)
-
-
-def _variant_name(entry: Mapping[str, Any]) -> str:
-    return str(entry["name"])
-
 
 @dataclass
 class Sweep:
@@ -199,7 +191,7 @@ def load_sweep(path: str | Path) -> Sweep:
         for i, entry in enumerate(dom.values):
             if not isinstance(entry, Mapping) or "name" not in entry:
                 raise SweepError(f"space.{VARIANT}[{i}]: expected a mapping with a 'name'")
-            name = _variant_name(entry)
+            name = str(entry["name"])
             if name in variants:
                 raise SweepError(f"space.{VARIANT}[{i}]: duplicate name {name!r}")
             patch = {k: v for k, v in entry.items() if k != "name"}
@@ -301,7 +293,8 @@ def validate_points(sweep: Sweep) -> None:
     from hydroarm import _native
 
     keys = list(sweep.space)
-    axes = [sweep.space[k].candidates() for k in keys]
+    # Every listed value of a grid or choice, and both bounds of a range.
+    axes = [list(sweep.space[k].values) for k in keys]
     checked_env: set[str] = set()
     for combo in itertools.product(*axes):
         params = dict(zip(keys, combo, strict=True))
@@ -363,10 +356,9 @@ def _finished_record(folder: Path, params: Mapping[str, Any]) -> dict[str, Any] 
 
 def sweep_trial(params: dict[str, Any], *, sweep: Sweep, out: str) -> None:
     """One sweep trial: trains ``trial_config`` into ``out/runs/<trial_id>/``."""
-    import torch
     from ray import tune
 
-    from agents.train import train
+    from agents.train import train  # it trains on one torch thread
 
     trial_id = tune.get_context().get_trial_id()
     folder = Path(out) / "runs" / trial_id
@@ -400,7 +392,6 @@ def sweep_trial(params: dict[str, Any], *, sweep: Sweep, out: str) -> None:
 
     try:
         config = trial_config(sweep, params)
-        torch.set_num_threads(1)
         train(config, folder, progress=False, report=report)
         info = json.loads((folder / "train_info.json").read_text())
     except Exception as exc:
@@ -669,10 +660,11 @@ def gain_params(sample: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[
 
 
 def _controller_defaults() -> dict[str, Any]:
+    from agents.evaluate import TUNED_PARAMS
     from hydroarm import _native
 
     cfg = json.loads(_native.default_env_config("tracking", "residual"))
-    return {k: cfg[k] for k in ("observer_params", "law_params", "limiter", "velocity")}
+    return {k: cfg[k] for k in TUNED_PARAMS}
 
 
 def paper_sample() -> dict[str, Any]:

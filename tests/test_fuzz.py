@@ -28,7 +28,6 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-import hydroarm
 from hydroarm import ConfigError, HydroarmError, _native
 
 DEFAULTS: dict[str, Any] = json.loads(_native.default_env_config("tracking", "residual"))
@@ -252,4 +251,3 @@ def test_the_leaves_cover_every_nested_field() -> None:
         "sensor_noise",
     ):
         assert needle in paths, needle  # fmt: skip
-    assert hydroarm.ConfigError is ConfigError
