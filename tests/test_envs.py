@@ -25,9 +25,9 @@ from numpy.typing import NDArray
 import hydroarm
 from hydroarm import ConfigError, HydroarmError, PlantParams
 from hydroarm.envs import ENV_IDS, TrackingEnv, TrackingVectorEnv
-from hydroarm.envs.tracking import (
+from hydroarm.envs.common import METRIC_NAMES
+from hydroarm.envs.config import (
     CONFIG_FIELDS,
-    METRIC_NAMES,
     EnvConfigKwargs,
     VectorEnvConfigKwargs,
     default_episode_steps,
@@ -80,8 +80,8 @@ def test_import_hydroarm_registers_every_id() -> None:
     }
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
-        assert spec.entry_point == "hydroarm.envs.tracking:TrackingEnv"
-        assert spec.vector_entry_point == "hydroarm.envs.tracking:TrackingVectorEnv"
+        assert spec.entry_point == "hydroarm.envs.single:TrackingEnv"
+        assert spec.vector_entry_point == "hydroarm.envs.vector:TrackingVectorEnv"
     assert hydroarm.TrackingEnv is TrackingEnv
     assert hydroarm.TrackingVectorEnv is TrackingVectorEnv
 

@@ -37,15 +37,9 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from hydroarm._native import ConfigError
+from hydroarm.envs.common import DIVERGED, METRIC_NAMES, REWARD_TERMS, _as_actions
 from hydroarm.envs.render import HumanViewer, tile
-from hydroarm.envs.tracking import (
-    DIVERGED,
-    METRIC_NAMES,
-    REWARD_TERMS,
-    TrackingVectorEnv,
-    _as_actions,
-    _autoreset_mode,
-)
+from hydroarm.envs.vector import TrackingVectorEnv, _autoreset_mode
 
 __all__ = ["HydroarmVecEnv", "make_vec_env"]
 
@@ -336,7 +330,7 @@ def make_vec_env(
         ValueError: ``env_id`` is not a hydroarm environment.
     """
     spec = env_id if isinstance(env_id, EnvSpec) else gym.spec(env_id)
-    if spec.vector_entry_point != "hydroarm.envs.tracking:TrackingVectorEnv":
+    if spec.vector_entry_point != "hydroarm.envs.vector:TrackingVectorEnv":
         raise ValueError(f"{spec.id} is not a hydroarm environment")
     mode, native_mode = kwargs.pop("autoreset_mode", None), kwargs.pop("autoreset", None)
     if mode is not None or native_mode is not None:

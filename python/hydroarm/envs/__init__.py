@@ -25,11 +25,9 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from hydroarm.envs.tracking import (
-    TrackingEnv,
-    TrackingVectorEnv,
-    default_episode_steps,
-)
+from hydroarm.envs.config import default_episode_steps
+from hydroarm.envs.single import TrackingEnv
+from hydroarm.envs.vector import TrackingVectorEnv
 
 __all__ = ["ENV_IDS", "TrackingEnv", "TrackingVectorEnv", "register_envs"]
 
@@ -55,8 +53,8 @@ def register_envs() -> None:
             continue
         register(
             id=env_id,
-            entry_point="hydroarm.envs.tracking:TrackingEnv",
-            vector_entry_point="hydroarm.envs.tracking:TrackingVectorEnv",
+            entry_point="hydroarm.envs.single:TrackingEnv",
+            vector_entry_point="hydroarm.envs.vector:TrackingVectorEnv",
             max_episode_steps=default_episode_steps(kwargs["task"]),
             kwargs=dict(kwargs),
         )
