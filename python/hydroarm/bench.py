@@ -10,7 +10,6 @@ and the targets. The numbers depend on the machine; tests never assert them.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from hydroarm import _native
+from hydroarm.envs import to_native_json
 from hydroarm.report import format_table
 
 __all__ = [
@@ -162,7 +162,7 @@ def _bench_hydroarm(
     num_envs: int, control: str, frame_skip: int, num_threads: int, budget: float
 ) -> BenchCell:
     patch = {"control": control, "frame_skip": frame_skip, "num_threads": num_threads}
-    env = _native.VecEnv(num_envs, json.dumps(patch))
+    env = _native.VecEnv(num_envs, to_native_json(patch))
     env.reset(seed=0)
     actions = np.zeros((num_envs, 2), dtype=np.float64)
     calls, seconds = measure(lambda: env.step(actions), budget)

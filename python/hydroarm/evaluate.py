@@ -7,7 +7,6 @@ runs); this module only assembles the configuration and wraps the result.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -16,6 +15,8 @@ from numpy.typing import NDArray
 
 from hydroarm import _native
 from hydroarm._native import PlantParams
+from hydroarm.envs.common import METRIC_NAMES
+from hydroarm.envs.config import to_native_json
 
 __all__ = [
     "METRIC_NAMES",
@@ -35,26 +36,6 @@ PAPER_BASELINES: tuple[str, ...] = (
     "fteso-gftsmc",
 )
 """The five configurations compared in the paper, in its order."""
-
-METRIC_NAMES: tuple[str, ...] = (
-    "tracking_mean_abs",
-    "tracking_rms",
-    "tracking_max",
-    "observer_angle_mean_abs",
-    "observer_angle_rms",
-    "observer_angle_max",
-    "observer_velocity_mean_abs",
-    "observer_velocity_rms",
-    "observer_velocity_max",
-    "observer_disturbance_mean_abs",
-    "observer_disturbance_rms",
-    "observer_disturbance_max",
-    "peak_torque",
-    "rms_torque",
-    "energy",
-    "chattering",
-)
-"""Every per-joint metric of :meth:`EvaluationResult.metrics`."""
 
 # The keyword options that configure the baseline itself.
 _BASELINE_OPTIONS = ("observer_params", "law_params", "limiter", "velocity")
@@ -193,31 +174,8 @@ def evaluate(
         baseline["nominal"] = n
     if baseline:
         patch["baseline"] = baseline
-    return EvaluationResult(config, _native.evaluate(config, to_json(patch)))
+    return EvaluationResult(config, _native.evaluate(config, to_native_json(patch)))
 
 
-def _non_finite(value: Any, path: str) -> tuple[str, float] | None:
-    """The dotted path and value of the first non-finite float in ``value``."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return path, value
-    if isinstance(value, Mapping):
-        items: Any = ((f"{path}.{k}" if path else str(k), v) for k, v in value.items())
-    elif isinstance(value, (list, tuple)):
-        items = ((f"{path}[{i}]", v) for i, v in enumerate(value))
-    else:
-        return None
-    for sub_path, sub in items:
-        if (found := _non_finite(sub, sub_path)) is not None:
-            return found
-    return None
-
-
-def to_json(config: Mapping[str, Any]) -> str:
-    """``config`` as JSON for the native layer; a non-finite number or a value
-    JSON cannot hold raises :class:`ConfigError` naming the field."""
-    if (found := _non_finite(config, "")) is not None:
-        raise _native.ConfigError(f"invalid config `{found[0]}` = {found[1]}: must be finite")
-    try:
-        return json.dumps(config)
-    except TypeError as exc:
-        raise _native.ConfigError(f"invalid config: {exc}") from exc
+to_json = to_native_json
+"""``config`` as JSON for the native layer: :func:`hydroarm.envs.to_native_json`."""

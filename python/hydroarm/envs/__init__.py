@@ -25,11 +25,17 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from hydroarm.envs.config import default_episode_steps
+from hydroarm.envs.config import default_episode_steps, to_native_json
 from hydroarm.envs.single import TrackingEnv
 from hydroarm.envs.vector import TrackingVectorEnv
 
-__all__ = ["ENV_IDS", "TrackingEnv", "TrackingVectorEnv", "register_envs"]
+__all__ = [
+    "ENV_IDS",
+    "TrackingEnv",
+    "TrackingVectorEnv",
+    "register_envs",
+    "to_native_json",
+]
 
 _ENVS: dict[str, dict[str, str]] = {
     "hydroarm/Tracking-v0": {"task": "tracking", "control": "direct"},

@@ -1,8 +1,8 @@
 """What :class:`TrackingEnv` and :class:`TrackingVectorEnv` share.
 
-The names of the native outputs (reward terms, divergence codes), the checks
-of actions, seeds and render options, and the base class that reads the
-configuration off a native batch.
+The names of the native outputs (reward terms, divergence codes, episode
+metrics), the checks of actions, seeds and render options, and the base class
+that reads the configuration off a native batch.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from numpy.typing import NDArray
 
 from hydroarm._native import ConfigError
 from hydroarm._native import VecEnv as NativeVecEnv
-from hydroarm.evaluate import METRIC_NAMES
 
 __all__ = ["DIVERGED", "METRIC_NAMES", "REWARD_TERMS"]
 
@@ -25,6 +24,27 @@ REWARD_TERMS: tuple[str, ...] = ("tracking_error", "torque_penalty", "action_rat
 
 DIVERGED: tuple[str, ...] = ("", "max_error", "non_finite")
 """``info["diverged"]`` by native code: none, ``|θd − θ| > max_error``, non-finite state."""
+
+METRIC_NAMES: tuple[str, ...] = (
+    "tracking_mean_abs",
+    "tracking_rms",
+    "tracking_max",
+    "observer_angle_mean_abs",
+    "observer_angle_rms",
+    "observer_angle_max",
+    "observer_velocity_mean_abs",
+    "observer_velocity_rms",
+    "observer_velocity_max",
+    "observer_disturbance_mean_abs",
+    "observer_disturbance_rms",
+    "observer_disturbance_max",
+    "peak_torque",
+    "rms_torque",
+    "energy",
+    "chattering",
+)
+"""Every per-joint metric of :meth:`hydroarm.EvaluationResult.metrics`, which are
+also the keys of an episode's ``info["episode_metrics"]``."""
 
 _DIVERGED_ARRAY = np.array(DIVERGED)
 _RENDER_MODES = ["human", "rgb_array"]

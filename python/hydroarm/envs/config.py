@@ -1,8 +1,10 @@
-"""Keyword arguments → the native configuration: :func:`config_patch`.
+"""Keyword arguments → the native configuration.
 
 Every field of the native ``EnvConfig`` (``crates/hydroarm-env/src/config.rs``)
-is a keyword argument of the environments; this module checks them and builds
-the native batch from them.
+is a keyword argument of the environments. This module checks the keyword
+arguments (:func:`config_patch`), writes them as the JSON text the native layer
+reads (:func:`to_native_json`, the one place a configuration becomes JSON) and
+builds the native batch from them.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ __all__ = [
     "VectorEnvConfigKwargs",
     "config_patch",
     "default_episode_steps",
+    "to_native_json",
 ]
 
 TASKS: tuple[str, ...] = ("tracking", "paper")
@@ -119,6 +122,36 @@ def _jsonable(value: Any, path: str) -> Any:
     )
 
 
+def _jsonable_fields(config: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in config.items():
+        if not isinstance(key, str):
+            raise ConfigError(f"invalid config: keys must be strings, got {key!r}")
+        out[key] = _jsonable(value, key)
+    return out
+
+
+def to_native_json(config: Mapping[str, Any]) -> str:
+    """``config`` as the JSON text the native layer reads.
+
+    The one conversion of a configuration mapping to native JSON: of an
+    environment's fields (after :func:`config_patch`) and of
+    :func:`hydroarm.evaluate`'s run. Field names are not checked here (they
+    differ between the two); the native layer rejects unknown ones.
+    ``PlantParams``, enums, numpy scalars and arrays become plain JSON data.
+
+    >>> to_native_json({"reward": {"w_u": 0.1}, "randomize": {"cd": (0.8, 1.6)}})
+    '{"reward": {"w_u": 0.1}, "randomize": {"cd": [0.8, 1.6]}}'
+
+    Raises:
+        ConfigError: a non-finite number, a key that is not a string or a value
+            that is not JSON data (numbers, strings, booleans, None, lists,
+            dicts, ``PlantParams``, numpy scalars and arrays); the message names
+            its path, e.g. ``reward.w_u`` or ``randomize.cd[0]``.
+    """
+    return json.dumps(_jsonable_fields(config), allow_nan=False)
+
+
 def config_patch(config: Mapping[str, Any]) -> dict[str, Any]:
     """Keyword arguments as a JSON-ready patch of the native configuration.
 
@@ -133,21 +166,21 @@ def config_patch(config: Mapping[str, Any]) -> dict[str, Any]:
         raise ConfigError(
             f"unknown config field `{unknown[0]}`; expected one of {', '.join(CONFIG_FIELDS)}"
         )
-    return {key: _jsonable(value, key) for key, value in config.items()}
+    return _jsonable_fields(config)
 
 
 def _build_native(num_envs: int, task: str, patch: Mapping[str, Any]) -> _native.VecEnv:
     """The native batch; a native error that does not name its field is retried
     field by field to name it."""
     try:
-        return _native.VecEnv(num_envs, json.dumps(patch, allow_nan=False), task)
+        return _native.VecEnv(num_envs, to_native_json(patch), task)
     except ConfigError as exc:
         message = str(exc)
         if message.startswith("invalid config `") or len(patch) == 0:
             raise
         for key, value in patch.items():
             try:
-                _native.VecEnv(1, json.dumps({key: value}), task)
+                _native.VecEnv(1, to_native_json({key: value}), task)
             except ConfigError as single:
                 detail = str(single).removeprefix("invalid config: ")
                 if str(single).startswith("invalid config `"):
