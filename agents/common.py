@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import copy
 import inspect
-import json
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,7 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 import hydroarm.envs  # noqa: F401 (registers the ids)
 import hydroarm.sb3
-from hydroarm import _native
+from hydroarm.envs import RenderState, native_batch
 
 AGENTS_DIR = Path(__file__).resolve().parent
 CONFIG_DIR = AGENTS_DIR / "configs"
@@ -272,7 +271,7 @@ def run_episodes(
     out: list[Episode] = []
     for start in range(0, len(seeds), batch):
         chunk = [int(s) for s in seeds[start : start + batch]]
-        env = _native.VecEnv(len(chunk), json.dumps(patch), task)
+        env = native_batch(len(chunk), task, **patch)
         env.reset(seeds=chunk)
         done = np.zeros(len(chunk), dtype=bool)
         steps = np.zeros(len(chunk), dtype=np.int64)
@@ -287,12 +286,12 @@ def run_episodes(
             env.step(a)
             steps[~done] += 1
             if tr is not None and not done[tr]:
-                r = env.render_state[tr]
-                for k, v in zip(("e1", "e2"), (r[4] - r[0], r[5] - r[1]), strict=True):
-                    trace[k].append(float(v))
-                trace["tau1"].append(float(r[6]))
-                trace["tau2"].append(float(r[7]))
-                trace["t"].append(float(r[8]))
+                r = RenderState.of(env, tr)
+                trace["e1"].append(r.theta_d[0] - r.theta[0])
+                trace["e2"].append(r.theta_d[1] - r.theta[1])
+                trace["tau1"].append(r.tau[0])
+                trace["tau2"].append(r.tau[1])
+                trace["t"].append(r.t)
             ended = (np.array(env.terminated) | np.array(env.truncated)) & ~done
             for i in np.flatnonzero(ended):
                 m = dict(env.episode_metrics(int(i)))

@@ -67,7 +67,7 @@ from agents.common import (
     task_and_control,
     zero_policy,
 )
-from hydroarm import _native
+from hydroarm.envs import native_batch
 
 SCENARIO_SETS: dict[str, tuple[str, dict[str, Any]]] = {
     "paper": ("hydroarm/PaperTracking-v0", {}),
@@ -332,7 +332,7 @@ def evaluate_reference(
     env_id, kwargs = set_kwargs(scenario_set, overrides)
     kwargs = {**kwargs, "control": "residual", "baseline": baseline}
     task, patch = native_patch(env_id, kwargs)
-    env = _native.VecEnv(1, json.dumps(patch), task)
+    env = native_batch(1, task, **patch)
     env.reset(seeds=[seed])
     cfg = json.loads(env.config)
     result = hydroarm.evaluate(

@@ -64,7 +64,7 @@ from agents.common import (
     parse_kwargs,
     task_and_control,
 )
-from hydroarm import _native
+from hydroarm.envs import native_batch
 
 DEFAULTS: dict[str, Any] = {
     "algo": "sac",
@@ -407,7 +407,7 @@ def train(
     with open(out / "config.yml", "w", encoding="utf-8") as f:
         yaml.safe_dump({**config, "versions": versions()}, f, sort_keys=False)
     task, patch = native_patch(config["env_id"], config["env_kwargs"] or {})
-    resolved = json.loads(_native.VecEnv(1, json.dumps(patch), task).config)
+    resolved = json.loads(native_batch(1, task, **patch).config)
     (out / "env_config.json").write_text(json.dumps(resolved, indent=2) + "\n")
 
     callbacks: list[BaseCallback] = []

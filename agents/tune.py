@@ -290,7 +290,7 @@ def trial_config(sweep: Sweep, params: Mapping[str, Any]) -> dict[str, Any]:
 def validate_points(sweep: Sweep) -> None:
     """Checks the config of every grid point and of each domain's listed values or
     bounds, and builds each distinct environment config once."""
-    from hydroarm import _native
+    from hydroarm.envs import native_batch
 
     keys = list(sweep.space)
     # Every listed value of a grid or choice, and both bounds of a range.
@@ -313,12 +313,12 @@ def validate_points(sweep: Sweep) -> None:
                 f"{config['eval_freq']} and eval_episodes = {config['eval_episodes']}"
             )
         task, patch = native_patch(config["env_id"], config.get("env_kwargs") or {})
-        text = json.dumps(patch, sort_keys=True)
+        text = json.dumps(patch, sort_keys=True, default=repr)
         if text in checked_env:
             continue
         checked_env.add(text)
         try:
-            _native.VecEnv(1, text, task)
+            native_batch(1, task, **patch)
         except Exception as exc:
             raise SweepError(f"{where}: env_kwargs: {exc}") from exc
 
@@ -661,9 +661,9 @@ def gain_params(sample: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[
 
 def _controller_defaults() -> dict[str, Any]:
     from agents.evaluate import TUNED_PARAMS
-    from hydroarm import _native
+    from hydroarm.envs import default_config
 
-    cfg = json.loads(_native.default_env_config("tracking", "residual"))
+    cfg = default_config("tracking", "residual")
     return {k: cfg[k] for k in TUNED_PARAMS}
 
 

@@ -1,5 +1,5 @@
-"""Keyword arguments → native configuration: ``hydroarm.envs.to_native_json`` and
-the helpers of ``hydroarm.envs.config``."""
+"""Keyword arguments → native configuration: ``hydroarm.envs.to_native_json``,
+``native_batch`` and ``default_config`` (``hydroarm.envs.config``)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 import hydroarm
 from hydroarm import ConfigError, PlantParams, _native
-from hydroarm.envs import to_native_json
+from hydroarm.envs import CONFIG_FIELDS, TASKS, default_config, native_batch, to_native_json
 from hydroarm.evaluate import to_json
 
 
@@ -115,3 +115,73 @@ def test_evaluate_and_the_environments_share_the_conversion() -> None:
     a = hydroarm.evaluate(duration=0.05, initial_state=[0.1, 0.0, 0.0, 0.0], seed=np.int64(3))
     b = hydroarm.evaluate(duration=0.05, initial_state=[0.1, 0.0, 0.0, 0.0], seed=3)
     assert a.config == b.config and np.array_equal(a.traces["theta"], b.traces["theta"])
+
+
+# -- native_batch and default_config ------------------------------------------
+
+
+def test_native_batch_steps_as_the_environments() -> None:
+    kwargs: dict[str, Any] = {"duration": 0.3, "control": "residual", "reward": {"w_u": 0.1}}
+    batch = native_batch(2, "tracking", **kwargs)
+    batch.reset(seeds=[3, 4])
+    singles = [hydroarm.TrackingEnv(**kwargs) for _ in range(2)]
+    first = [env.reset(seed=3 + i)[0] for i, env in enumerate(singles)]
+    assert np.array_equal(batch.obs, np.stack(first))
+    rng = np.random.default_rng(0)
+    for _ in range(batch.episode_steps):
+        actions = rng.uniform(-1, 1, size=(2, 2))
+        batch.step(actions)
+        for i, env in enumerate(singles):
+            obs, reward, terminated, truncated, _ = env.step(actions[i])
+            assert np.array_equal(batch.obs[i], obs) and batch.rewards[i] == reward
+            assert (batch.terminated[i], batch.truncated[i]) == (terminated, truncated)
+    assert batch.truncated.all()
+    metrics = batch.episode_metrics(1)
+    assert metrics["samples"] == 3000  # 30 agent steps of 100 control ticks
+    assert {k: list(v) for k, v in metrics.items() if k != "samples"} == (
+        singles[1].episode_metrics()
+    )
+    assert json.loads(batch.config) == singles[0].config | {"autoreset": "next_step"}
+
+
+def test_native_batch_takes_the_autoreset_field() -> None:
+    batch = native_batch(1, "paper", duration=0.02, autoreset="same_step")
+    assert json.loads(batch.config)["autoreset"] == "same_step"
+    batch.reset(seed=0)
+    batch.step(np.zeros((1, 2)))
+    batch.step(np.zeros((1, 2)))
+    assert batch.truncated[0] and batch.has_final[0]  # the same step reset it
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: native_batch(0), "invalid config `num_envs` = 0: must be at least 1"),
+        (lambda: native_batch(True), "invalid config `num_envs` = True: must be an int"),
+        (lambda: native_batch(1, "storm"), "invalid config `task` = 'storm'"),
+        (lambda: native_batch(1, rewrad={}), "unknown config field `rewrad`"),
+        (lambda: native_batch(1, reward={"w_u": math.nan}), "`reward.w_u` = nan"),
+        (lambda: native_batch(1, duration=-1.0), "`duration`"),
+        (lambda: native_batch(1, autoreset="sometimes"), "`autoreset`"),
+    ],
+)
+def test_native_batch_names_what_is_wrong(call: Any, message: str) -> None:
+    with pytest.raises(ConfigError) as raised:
+        call()
+    assert message in str(raised.value)
+
+
+def test_default_config_is_the_native_default() -> None:
+    for task in TASKS:
+        for control in ("direct", "residual"):
+            config = default_config(task, control)
+            assert config == json.loads(_native.default_env_config(task, control))
+            assert config["control"] == control
+            assert tuple(config) == CONFIG_FIELDS
+    assert default_config() == default_config("tracking", "direct")
+    assert default_config("paper")["reference"] != default_config("tracking")["reference"]
+    fresh = default_config()
+    fresh["reward"]["w_u"] = 99.0
+    assert default_config()["reward"]["w_u"] != 99.0
+    with pytest.raises(ConfigError, match="`task` = 'storm'"):
+        default_config("storm")

@@ -36,10 +36,15 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from hydroarm._native import ConfigError
-from hydroarm.envs.common import DIVERGED, METRIC_NAMES, REWARD_TERMS, _as_actions
+from hydroarm import ConfigError
+from hydroarm.envs import (
+    DIVERGED,
+    REWARD_TERMS,
+    TrackingVectorEnv,
+    check_actions,
+    parse_autoreset_mode,
+)
 from hydroarm.envs.render import HumanViewer, tile
-from hydroarm.envs.vector import TrackingVectorEnv, _autoreset_mode
 
 __all__ = ["HydroarmVecEnv", "make_vec_env"]
 
@@ -138,8 +143,10 @@ class HydroarmVecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
         actions, self._actions = self._actions, None
+        # SB3's per-environment infos straight from the batch's arrays
+        # (TrackingVectorEnv.native), not through gymnasium's dict-of-arrays infos.
         native = self.env.native
-        native.step(_as_actions(actions, (self.num_envs, 2)))
+        native.step(check_actions(actions, (self.num_envs, 2)))
         if self.render_mode == "human":
             self.env.render()
         obs = native.obs.copy()
@@ -162,8 +169,7 @@ class HydroarmVecEnv(VecEnv):
         ]
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = native.final_obs[i].copy()
-            metrics = native.episode_metrics(int(i))
-            infos[i]["episode_metrics"] = {name: list(metrics[name]) for name in METRIC_NAMES}
+            infos[i]["episode_metrics"] = self.env.episode_metrics(int(i))
         return obs, rewards, dones, infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -334,7 +340,7 @@ def make_vec_env(
         raise ValueError(f"{spec.id} is not a hydroarm environment")
     mode, native_mode = kwargs.pop("autoreset_mode", None), kwargs.pop("autoreset", None)
     if mode is not None or native_mode is not None:
-        requested = _autoreset_mode(mode, native_mode)
+        requested = parse_autoreset_mode(mode, native_mode)
         if requested != AutoresetMode.SAME_STEP:
             raise ConfigError(
                 f"invalid config `autoreset_mode` = {requested}: stable-baselines3 needs "

@@ -19,20 +19,60 @@ controller; ``PaperTracking-v0`` takes ``control="direct"`` too.
 ``gymnasium.make_vec(id, num_envs=N, **kwargs)`` one native
 :class:`TrackingVectorEnv` of ``N`` environments; every configuration field is
 a keyword argument (see :class:`TrackingEnv`).
+
+The modules: :mod:`~hydroarm.envs.config` (keyword arguments → the native
+configuration: :func:`config_patch`, :func:`to_native_json`,
+:func:`native_batch`, :func:`default_config`), :mod:`~hydroarm.envs.single`
+(:class:`TrackingEnv`), :mod:`~hydroarm.envs.vector`
+(:class:`TrackingVectorEnv`, :func:`parse_autoreset_mode`),
+:mod:`~hydroarm.envs.common` (what both share: :class:`RenderState`,
+:func:`check_actions`, the names of the native outputs) and
+:mod:`~hydroarm.envs.render` (the frames). Every public name is here too.
 """
 
 from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from hydroarm.envs.config import default_episode_steps, to_native_json
+from hydroarm.envs.common import (
+    DIVERGED,
+    METRIC_NAMES,
+    REWARD_TERMS,
+    RenderState,
+    check_actions,
+)
+from hydroarm.envs.config import (
+    CONFIG_FIELDS,
+    TASKS,
+    EnvConfigKwargs,
+    VectorEnvConfigKwargs,
+    config_patch,
+    default_config,
+    default_episode_steps,
+    native_batch,
+    to_native_json,
+)
 from hydroarm.envs.single import TrackingEnv
-from hydroarm.envs.vector import TrackingVectorEnv
+from hydroarm.envs.vector import TrackingVectorEnv, parse_autoreset_mode
 
 __all__ = [
+    "CONFIG_FIELDS",
+    "DIVERGED",
     "ENV_IDS",
+    "METRIC_NAMES",
+    "REWARD_TERMS",
+    "TASKS",
+    "EnvConfigKwargs",
+    "RenderState",
     "TrackingEnv",
     "TrackingVectorEnv",
+    "VectorEnvConfigKwargs",
+    "check_actions",
+    "config_patch",
+    "default_config",
+    "default_episode_steps",
+    "native_batch",
+    "parse_autoreset_mode",
     "register_envs",
     "to_native_json",
 ]

@@ -1,23 +1,30 @@
 """What :class:`TrackingEnv` and :class:`TrackingVectorEnv` share.
 
 The names of the native outputs (reward terms, divergence codes, episode
-metrics), the checks of actions, seeds and render options, and the base class
-that reads the configuration off a native batch.
+metrics, the render state), the checks of actions, seeds and render options,
+and the base class that reads the configuration off a native batch.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from hydroarm._native import ConfigError
 from hydroarm._native import VecEnv as NativeVecEnv
 
-__all__ = ["DIVERGED", "METRIC_NAMES", "REWARD_TERMS"]
+__all__ = [
+    "DIVERGED",
+    "METRIC_NAMES",
+    "REWARD_TERMS",
+    "RenderState",
+    "check_actions",
+]
 
 REWARD_TERMS: tuple[str, ...] = ("tracking_error", "torque_penalty", "action_rate_penalty")
 """The info keys of the unweighted reward terms, in the native ``reward_terms`` order."""
@@ -61,8 +68,17 @@ def _check_render(render_mode: str | None, render_size: int) -> None:
         raise ConfigError(f"invalid config `render_size` = {render_size}: must be at least 32")
 
 
-def _as_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[Any]:
-    """``actions`` as a numeric array of ``shape`` (values are checked natively)."""
+def check_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[Any]:
+    """``actions`` as a numeric array of ``shape``, as the environments' ``step``
+    checks them before stepping (values, NaN included, are checked natively).
+
+    Any real numeric dtype, a list or an object array of numbers is accepted
+    and not copied when it already is a numeric array.
+
+    Raises:
+        TypeError: ``actions`` are not real numbers (strings, complex, objects).
+        ValueError: their shape is not ``shape``.
+    """
     array = np.asarray(actions)
     if array.dtype.kind not in "biuf":
         if array.dtype.kind == "O":
@@ -75,6 +91,50 @@ def _as_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[Any]:
     if array.shape != shape:
         raise ValueError(f"actions must have shape {shape}, got shape {array.shape}")
     return array
+
+
+@dataclass(frozen=True)
+class RenderState:
+    """One environment's render state by name: the row of the native
+    ``render_state`` (``θ1, θ2, θ̇1, θ̇2, θd1, θd2, τ1, τ2, t``) that
+    :func:`hydroarm.envs.render.render_frame` draws, written at every reset and
+    step. Each pair is ``(joint 1, joint 2)``, float64 as the native values.
+
+    >>> import hydroarm
+    >>> env = hydroarm.TrackingEnv(duration=0.5)
+    >>> _ = env.reset(seed=0)
+    >>> state = env.render_state
+    >>> state.theta == tuple(env.state[:2]), state.t
+    (True, 0.0)
+    """
+
+    theta: tuple[float, float]
+    """The true joint angles ``θ`` (rad)."""
+    theta_dot: tuple[float, float]
+    """The true joint velocities ``θ̇`` (rad/s)."""
+    theta_d: tuple[float, float]
+    """The reference ``θd`` at time ``t`` (rad)."""
+    tau: tuple[float, float]
+    """The torque applied over the last control tick (N·m; zero after a reset)."""
+    t: float
+    """The simulated time of the episode (s)."""
+
+    @classmethod
+    def from_row(cls, row: ArrayLike) -> RenderState:
+        """The named fields of a 9-entry render state row."""
+        r = np.asarray(row, dtype=np.float64).reshape(-1)
+        if r.shape != (9,):
+            raise ValueError(f"a render state has 9 entries, got {r.shape[0]}")
+        v = r.tolist()
+        return cls((v[0], v[1]), (v[2], v[3]), (v[4], v[5]), (v[6], v[7]), v[8])
+
+    @classmethod
+    def of(cls, batch: NativeVecEnv, index: int) -> RenderState:
+        """Environment ``index``'s render state in a native batch (:func:`native_batch`)."""
+        n = batch.num_envs
+        if not 0 <= index < n:
+            raise IndexError(f"environment index {index} out of range for {n} environments")
+        return cls.from_row(batch.render_state[index])
 
 
 def _seed_value(seed: Any, what: str) -> int:

@@ -4,7 +4,7 @@ Every field of the native ``EnvConfig`` (``crates/hydroarm-env/src/config.rs``)
 is a keyword argument of the environments. This module checks the keyword
 arguments (:func:`config_patch`), writes them as the JSON text the native layer
 reads (:func:`to_native_json`, the one place a configuration becomes JSON) and
-builds the native batch from them.
+builds native batches from them (:func:`native_batch`).
 """
 
 from __future__ import annotations
@@ -16,9 +16,11 @@ from enum import Enum
 from typing import Any, Literal, TypedDict
 
 import numpy as np
+from typing_extensions import Unpack
 
 from hydroarm import _native
 from hydroarm._native import ConfigError, PlantParams
+from hydroarm._native import VecEnv as NativeVecEnv
 
 __all__ = [
     "CONFIG_FIELDS",
@@ -26,7 +28,9 @@ __all__ = [
     "EnvConfigKwargs",
     "VectorEnvConfigKwargs",
     "config_patch",
+    "default_config",
     "default_episode_steps",
+    "native_batch",
     "to_native_json",
 ]
 
@@ -72,20 +76,37 @@ class VectorEnvConfigKwargs(EnvConfigKwargs, total=False):
     autoreset: Literal["next_step", "same_step", "disabled"]
 
 
-def _default_config(task: str) -> dict[str, Any]:
+def _check_task(task: str) -> None:
     if task not in TASKS:
         raise ConfigError(f"invalid config `task` = {task!r}: must be one of {', '.join(TASKS)}")
-    config: dict[str, Any] = json.loads(_native.default_env_config(task, "direct"))
+
+
+def _check_num_envs(num_envs: Any) -> None:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+        raise ConfigError(f"invalid config `num_envs` = {num_envs!r}: must be an int")
+    if num_envs < 1:
+        raise ConfigError(f"invalid config `num_envs` = {num_envs}: must be at least 1")
+
+
+def default_config(task: str = "tracking", control: str = "direct") -> dict[str, Any]:
+    """Every native configuration field of ``task`` at its default, with ``control``
+    (``"direct"`` or ``"residual"``): a fresh dict on every call.
+
+    Raises:
+        ConfigError: an unknown task or control mode.
+    """
+    _check_task(task)
+    config: dict[str, Any] = json.loads(_native.default_env_config(task, control))
     return config
 
 
-CONFIG_FIELDS: tuple[str, ...] = tuple(_default_config("tracking"))
+CONFIG_FIELDS: tuple[str, ...] = tuple(default_config("tracking"))
 """Every native configuration field (each a keyword argument)."""
 
 
 def default_episode_steps(task: str) -> int:
     """Agent steps per episode of ``task`` at its defaults (``max_episode_steps``)."""
-    c = _default_config(task)
+    c = default_config(task)
     return max(int(round(c["duration"] / (c["dt_ctrl"] * c["frame_skip"]))), 1)
 
 
@@ -135,7 +156,7 @@ def to_native_json(config: Mapping[str, Any]) -> str:
     """``config`` as the JSON text the native layer reads.
 
     The one conversion of a configuration mapping to native JSON: of an
-    environment's fields (after :func:`config_patch`) and of
+    environment's fields (:func:`config_patch`, :func:`native_batch`) and of
     :func:`hydroarm.evaluate`'s run. Field names are not checked here (they
     differ between the two); the native layer rejects unknown ones.
     ``PlantParams``, enums, numpy scalars and arrays become plain JSON data.
@@ -169,7 +190,7 @@ def config_patch(config: Mapping[str, Any]) -> dict[str, Any]:
     return _jsonable_fields(config)
 
 
-def _build_native(num_envs: int, task: str, patch: Mapping[str, Any]) -> _native.VecEnv:
+def _build_native(num_envs: int, task: str, patch: Mapping[str, Any]) -> NativeVecEnv:
     """The native batch; a native error that does not name its field is retried
     field by field to name it."""
     try:
@@ -187,3 +208,32 @@ def _build_native(num_envs: int, task: str, patch: Mapping[str, Any]) -> _native
                     raise single from exc
                 raise ConfigError(f"invalid config `{key}`: {detail}") from exc
         raise
+
+
+def native_batch(
+    num_envs: int = 1, task: str = "tracking", **config: Unpack[VectorEnvConfigKwargs]
+) -> NativeVecEnv:
+    """A bare native batch of ``num_envs`` environments of ``task`` configured by
+    keyword arguments, checked as :class:`~hydroarm.envs.TrackingVectorEnv` checks them.
+
+    The batch (``hydroarm._native.VecEnv``) has no Gymnasium layer: ``reset``
+    and ``step`` write its arrays (``obs``, ``rewards``, ``terminated``,
+    ``truncated``, ``render_state``, …) in place, and ``episode_metrics(i)``
+    includes the native ``samples``. Its autoreset is the ``autoreset`` field
+    (``"next_step"`` unless given). Environment ``i`` reset with seed ``s``
+    steps exactly as a :class:`~hydroarm.envs.TrackingEnv` of the same keyword
+    arguments reset with ``s``. :class:`~hydroarm.envs.RenderState` reads its
+    render state by name.
+
+    >>> batch = native_batch(2, "tracking", duration=0.5, control="residual")
+    >>> batch.reset(seeds=[0, 1])
+    >>> batch.obs.shape, batch.episode_steps
+    ((2, 22), 50)
+
+    Raises:
+        ConfigError: an invalid ``num_envs`` or ``task``, an unknown field or
+            an invalid value (named).
+    """
+    _check_num_envs(num_envs)
+    _check_task(task)
+    return _build_native(int(num_envs), task, config_patch(config))

@@ -18,13 +18,14 @@ from hydroarm.envs.common import (
     _RENDER_MODES,
     DIVERGED,
     REWARD_TERMS,
-    _as_actions,
+    RenderState,
     _check_render,
     _metrics,
     _NativeBatch,
     _seed_value,
+    check_actions,
 )
-from hydroarm.envs.config import EnvConfigKwargs, _build_native, _default_config, config_patch
+from hydroarm.envs.config import EnvConfigKwargs, _build_native, _check_task, config_patch
 from hydroarm.envs.render import Geometry, HumanViewer, render_frame
 
 __all__ = ["TrackingEnv"]
@@ -153,7 +154,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     e.g. ``reward={"w_u": 0.1}``, ``randomize={"cd": [0.8, 1.6]}``,
     ``plant=hydroarm.PlantParams(payload_mass=0.5)`` or a dict); an unknown
     field or an invalid value raises ``hydroarm.ConfigError`` naming it.
-    ``hydroarm._native.default_env_config(task)`` gives every default.
+    ``hydroarm.envs.default_config(task)`` gives every default.
 
     * ``task``: ``"tracking"`` or ``"paper"`` (set by the registered id).
     * ``render_mode``: ``None``, ``"rgb_array"`` (``render()`` returns an
@@ -239,7 +240,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
                 "autoreset applies to TrackingVectorEnv (gymnasium.make_vec) and hydroarm.sb3"
             )
         _check_render(render_mode, render_size)
-        _default_config(task)
+        _check_task(task)
         patch = config_patch(config)
         patch["autoreset"] = "disabled"
         self._setup(task, _build_native(1, task, patch), render_mode, render_size)
@@ -280,6 +281,12 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         """The true plant of the current episode (after randomisation)."""
         return PlantParams(**json.loads(self._native.plant_params(0)))
 
+    @property
+    def render_state(self) -> RenderState:
+        """What :meth:`render` draws, by name: ``θ``, ``θ̇``, ``θd``, the applied
+        torque ``τ`` and the time ``t``."""
+        return RenderState.of(self._native, 0)
+
     # -- gymnasium API -------------------------------------------------------
 
     def reset(
@@ -311,7 +318,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Advances ``frame_skip`` control ticks with ``action`` held."""
         native = self._native
-        native.step(_as_actions(action, (2,)).reshape(1, 2))
+        native.step(check_actions(action, (2,)).reshape(1, 2))
         terminated = bool(native.terminated[0])
         truncated = bool(native.truncated[0])
         terms = native.reward_terms[0]

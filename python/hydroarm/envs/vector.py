@@ -21,22 +21,24 @@ from hydroarm.envs.common import (
     _RENDER_MODES,
     METRIC_NAMES,
     REWARD_TERMS,
-    _as_actions,
+    RenderState,
     _check_render,
     _metrics,
     _NativeBatch,
     _seed_value,
+    check_actions,
 )
 from hydroarm.envs.config import (
     VectorEnvConfigKwargs,
     _build_native,
-    _default_config,
+    _check_num_envs,
+    _check_task,
     config_patch,
     default_episode_steps,
 )
 from hydroarm.envs.render import Geometry, HumanViewer, render_frame, tile
 
-__all__ = ["TrackingVectorEnv"]
+__all__ = ["TrackingVectorEnv", "parse_autoreset_mode"]
 
 _AUTORESET_NATIVE = {
     AutoresetMode.NEXT_STEP: "next_step",
@@ -139,14 +141,11 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         max_episode_steps: int | None = None,
         **config: Unpack[VectorEnvConfigKwargs],
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ConfigError(f"invalid config `num_envs` = {num_envs!r}: must be an int")
-        if num_envs < 1:
-            raise ConfigError(f"invalid config `num_envs` = {num_envs}: must be at least 1")
+        _check_num_envs(num_envs)
         _check_render(render_mode, render_size)
-        _default_config(task)
+        _check_task(task)
         patch = config_patch(config)
-        mode = _autoreset_mode(autoreset_mode, patch.get("autoreset"))
+        mode = parse_autoreset_mode(autoreset_mode, patch.get("autoreset"))
         patch["autoreset"] = _AUTORESET_NATIVE[mode]
         native = _build_native(int(num_envs), task, patch)
         if (
@@ -200,6 +199,16 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     def plant_params_of(self, index: int) -> PlantParams:
         """The true plant of environment ``index``'s episode alone (after randomisation)."""
         return PlantParams(**json.loads(self._native.plant_params(index)))
+
+    @property
+    def render_state(self) -> tuple[RenderState, ...]:
+        """What each environment's frame draws, by name (:class:`RenderState`)."""
+        return tuple(self.render_state_of(i) for i in range(self.num_envs))
+
+    def render_state_of(self, index: int) -> RenderState:
+        """What environment ``index``'s frame draws, by name: ``θ``, ``θ̇``, ``θd``,
+        the applied torque ``τ`` and the time ``t``."""
+        return RenderState.of(self._native, index)
 
     def episode_metrics(self, index: int) -> dict[str, list[float]]:
         """The metrics of environment ``index``'s last finished episode."""
@@ -277,7 +286,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     ]:
         """Steps every environment; see the class docstring for autoreset and infos."""
         native = self._native
-        native.step(_as_actions(actions, (self.num_envs, 2)))
+        native.step(check_actions(actions, (self.num_envs, 2)))
         terminated = native.terminated.copy()
         truncated = native.truncated.copy()
         ended = terminated | truncated
@@ -362,8 +371,24 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         return f"TrackingVectorEnv({name}, num_envs={self.num_envs})"
 
 
-def _autoreset_mode(mode: AutoresetMode | str | None, native: Any) -> AutoresetMode:
-    """The autoreset mode from the ``autoreset_mode`` kwarg and the native ``autoreset`` field."""
+def parse_autoreset_mode(
+    mode: AutoresetMode | str | None = None, autoreset: Any = None
+) -> AutoresetMode:
+    """The autoreset mode that :class:`TrackingVectorEnv`'s ``autoreset_mode``
+    and the native field ``autoreset`` ask for together.
+
+    Args:
+        mode: a ``gymnasium.vector.AutoresetMode``, its value or name in any
+            case (``"NextStep"``, ``"SAME_STEP"``, …), a native name, or None.
+        autoreset: the native field: ``"next_step"``, ``"same_step"``,
+            ``"disabled"`` or None.
+
+    Returns:
+        The mode given, ``NEXT_STEP`` if neither is.
+
+    Raises:
+        ConfigError: an unknown mode, or both given and different.
+    """
     parsed: AutoresetMode | None = None
     if mode is not None:
         if isinstance(mode, AutoresetMode):
@@ -379,16 +404,17 @@ def _autoreset_mode(mode: AutoresetMode | str | None, native: Any) -> AutoresetM
                     "one of 'NextStep', 'SameStep', 'Disabled'"
                 )
             parsed = by_text[key]
-    if native is not None:
-        from_native = {v: m for m, v in _AUTORESET_NATIVE.items()}.get(native)
+    if autoreset is not None:
+        from_native = {v: m for m, v in _AUTORESET_NATIVE.items()}.get(autoreset)
         if from_native is None:
             raise ConfigError(
-                f"invalid config `autoreset` = {native!r}: must be 'next_step', 'same_step' "
+                f"invalid config `autoreset` = {autoreset!r}: must be 'next_step', 'same_step' "
                 "or 'disabled'"
             )
         if parsed is not None and parsed != from_native:
             raise ConfigError(
-                f"invalid config `autoreset` = {native!r}: disagrees with autoreset_mode={mode!r}"
+                f"invalid config `autoreset` = {autoreset!r}: disagrees with "
+                f"autoreset_mode={mode!r}"
             )
         parsed = from_native
     return parsed or AutoresetMode.NEXT_STEP
