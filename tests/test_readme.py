@@ -60,6 +60,16 @@ def _plant(ns: dict[str, Any], out: str, files: set[str]) -> None:
     assert np.array_equal(x, plant.rk4_step(np.zeros(4), np.zeros(2), d, dt=1e-3))
 
 
+def _native_batch(ns: dict[str, Any], out: str, files: set[str]) -> None:
+    assert "20.0" in out.splitlines()
+    assert ns["config"] == {"reward": {"w_u": 0.1}, "randomize": {"cd": [0.8, 1.6]}}
+    batch, state = ns["batch"], ns["state"]
+    assert batch.obs.shape == (8, 22) and batch.episode_steps == 50
+    row = batch.render_state[0]
+    assert np.array_equal(ns["error"], row[4:6] - row[0:2])
+    assert state.t == pytest.approx(0.01) and state.t == row[8]
+
+
 # What each kind of example must leave behind, found by a call it makes.
 CHECKS: dict[str, Callable[[dict[str, Any], str, set[str]], None]] = {
     "hydroarm.evaluate(": _evaluate,
@@ -67,6 +77,7 @@ CHECKS: dict[str, Callable[[dict[str, Any], str, set[str]], None]] = {
     "gym.make_vec(": _vector,
     "hydroarm.sb3.make_vec_env(": _sb3,
     "hydroarm.Plant(": _plant,
+    "native_batch(": _native_batch,
 }
 
 

@@ -105,7 +105,8 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     ``render_mode="rgb_array"``: :meth:`render` returns one image with the first
     ``min(num_envs, 4)`` environments tiled in a grid; :meth:`render_frames`
     gives per-environment frames. ``"human"`` shows the grid in a matplotlib
-    window at every reset and step.
+    window at every reset and step. :meth:`render_state_of` gives what an
+    environment's frame draws by name (:class:`~hydroarm.envs.RenderState`).
 
     ## Examples
 
