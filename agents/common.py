@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 import hydroarm.envs  # noqa: F401 (registers the ids)
 import hydroarm.sb3
-from hydroarm.envs import RenderState, native_batch
+from hydroarm.envs import NativeOutputs, RenderState, native_batch
 
 AGENTS_DIR = Path(__file__).resolve().parent
 CONFIG_DIR = AGENTS_DIR / "configs"
@@ -273,6 +273,7 @@ def run_episodes(
         chunk = [int(s) for s in seeds[start : start + batch]]
         env = native_batch(len(chunk), task, **patch)
         env.reset(seeds=chunk)
+        outputs = NativeOutputs.of(env)
         done = np.zeros(len(chunk), dtype=bool)
         steps = np.zeros(len(chunk), dtype=np.int64)
         diverged = np.zeros(len(chunk), dtype=bool)
@@ -282,7 +283,7 @@ def run_episodes(
         samples = [0 for _ in chunk]
         limit = env.episode_steps
         while not done.all():
-            a = _actions(policy, np.array(env.obs))
+            a = _actions(policy, outputs.obs.copy())
             env.step(a)
             steps[~done] += 1
             if tr is not None and not done[tr]:
@@ -292,12 +293,12 @@ def run_episodes(
                 trace["tau1"].append(r.tau[0])
                 trace["tau2"].append(r.tau[1])
                 trace["t"].append(r.t)
-            ended = (np.array(env.terminated) | np.array(env.truncated)) & ~done
+            ended = (outputs.terminated | outputs.truncated) & ~done
             for i in np.flatnonzero(ended):
                 m = dict(env.episode_metrics(int(i)))
                 samples[i] = int(m.pop("samples"))
                 metrics[i] = m
-                diverged[i] = bool(env.terminated[i])
+                diverged[i] = bool(outputs.terminated[i])
             done |= ended
             if steps.max() > limit + 1:
                 raise RuntimeError("episodes did not end within episode_steps")

@@ -13,7 +13,14 @@ import pytest
 
 import hydroarm
 from hydroarm import ConfigError, PlantParams, _native
-from hydroarm.envs import CONFIG_FIELDS, TASKS, default_config, native_batch, to_native_json
+from hydroarm.envs import (
+    CONFIG_FIELDS,
+    TASKS,
+    NativeOutputs,
+    default_config,
+    native_batch,
+    to_native_json,
+)
 from hydroarm.evaluate import to_json
 
 
@@ -124,18 +131,19 @@ def test_native_batch_steps_as_the_environments() -> None:
     kwargs: dict[str, Any] = {"duration": 0.3, "control": "residual", "reward": {"w_u": 0.1}}
     batch = native_batch(2, "tracking", **kwargs)
     batch.reset(seeds=[3, 4])
+    out = NativeOutputs.of(batch)
     singles = [hydroarm.TrackingEnv(**kwargs) for _ in range(2)]
     first = [env.reset(seed=3 + i)[0] for i, env in enumerate(singles)]
-    assert np.array_equal(batch.obs, np.stack(first))
+    assert np.array_equal(out.obs, np.stack(first))
     rng = np.random.default_rng(0)
     for _ in range(batch.episode_steps):
         actions = rng.uniform(-1, 1, size=(2, 2))
         batch.step(actions)
         for i, env in enumerate(singles):
             obs, reward, terminated, truncated, _ = env.step(actions[i])
-            assert np.array_equal(batch.obs[i], obs) and batch.rewards[i] == reward
-            assert (batch.terminated[i], batch.truncated[i]) == (terminated, truncated)
-    assert batch.truncated.all()
+            assert np.array_equal(out.obs[i], obs) and out.rewards[i] == reward
+            assert (out.terminated[i], out.truncated[i]) == (terminated, truncated)
+    assert out.truncated.all()
     metrics = batch.episode_metrics(1)
     assert metrics["samples"] == 3000  # 30 agent steps of 100 control ticks
     assert {k: list(v) for k, v in metrics.items() if k != "samples"} == (
@@ -150,7 +158,8 @@ def test_native_batch_takes_the_autoreset_field() -> None:
     batch.reset(seed=0)
     batch.step(np.zeros((1, 2)))
     batch.step(np.zeros((1, 2)))
-    assert batch.truncated[0] and batch.has_final[0]  # the same step reset it
+    out = NativeOutputs.of(batch)
+    assert out.truncated[0] and out.has_final[0]  # the same step reset it
 
 
 @pytest.mark.parametrize(

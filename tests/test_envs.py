@@ -455,8 +455,8 @@ def test_pickle_round_trip(env_id: str) -> None:
     assert isinstance(clone, TrackingEnv)
     assert clone.config == env.config and clone.spec == env.spec
     assert clone.task == env.task
-    with pytest.raises(HydroarmError, match="reset"):
-        clone.step(np.zeros(2, dtype=np.float32))  # the episode restarts on unpickling
+    # The clone continues the episode where the original is.
+    assert np.array_equal(clone.step(np.zeros(2))[0], env.step(np.zeros(2))[0])
     actions = actions_for(20)
     a, b = rollout(env, 9, actions), rollout(clone, 9, actions)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
@@ -532,10 +532,10 @@ def test_non_finite_action_raises_and_changes_nothing(bad: float) -> None:
     env, twin = _twins()
     for e in (env, twin):
         e.step(np.array([0.3, -0.2], dtype=np.float32))
-    obs_before, state_before = env.native.obs.copy(), env.state
+    obs_before, state_before = env.outputs.obs.copy(), env.state
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([0.1, bad], dtype=np.float32))
-    assert np.array_equal(env.native.obs, obs_before)
+    assert np.array_equal(env.outputs.obs, obs_before)
     assert np.array_equal(env.state, state_before)
     a = np.array([0.5, 0.5], dtype=np.float32)
     assert np.array_equal(env.step(a)[0], twin.step(a)[0])  # random streams untouched too

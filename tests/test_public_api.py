@@ -91,8 +91,8 @@ def test_render_state_of_a_native_batch() -> None:
     batch.step(np.full((2, 2), 0.5))
     for i in range(2):
         state = RenderState.of(batch, i)
-        assert _row(state) == batch.render_state[i].tolist()
-        assert state == RenderState.from_row(batch.render_state[i])
+        assert _row(state) == batch.buffers()["render_state"][i].tolist()
+        assert state == RenderState.from_row(batch.buffers()["render_state"][i])
         assert state.theta == tuple(batch.state(i)[:2])
     with pytest.raises(IndexError, match="index 2 out of range for 2"):
         RenderState.of(batch, 2)
@@ -171,6 +171,8 @@ PUBLIC = (
     "REWARD_TERMS",
     "TASKS",
     "EnvConfigKwargs",
+    "EnvState",
+    "NativeOutputs",
     "RenderState",
     "TrackingEnv",
     "TrackingVectorEnv",

@@ -63,11 +63,18 @@ def _plant(ns: dict[str, Any], out: str, files: set[str]) -> None:
 def _native_batch(ns: dict[str, Any], out: str, files: set[str]) -> None:
     assert "20.0" in out.splitlines()
     assert ns["config"] == {"reward": {"w_u": 0.1}, "randomize": {"cd": [0.8, 1.6]}}
-    batch, state = ns["batch"], ns["state"]
-    assert batch.obs.shape == (8, 22) and batch.episode_steps == 50
-    row = batch.render_state[0]
+    batch, state, out = ns["batch"], ns["state"], ns["out"]
+    assert out.obs.shape == (8, 22) and batch.episode_steps == 50
+    row = out.render_state[0]
     assert np.array_equal(ns["error"], row[4:6] - row[0:2])
     assert state.t == pytest.approx(0.01) and state.t == row[8]
+
+
+def _snapshot(ns: dict[str, Any], out: str, files: set[str]) -> None:
+    # The example asserts the replay itself; the rewards are of a moving arm.
+    first = ns["first"]
+    assert len(first) == 5 and len(set(first)) == 5
+    assert isinstance(ns["state"], hydroarm.EnvState)
 
 
 # What each kind of example must leave behind, found by a call it makes.
@@ -78,6 +85,7 @@ CHECKS: dict[str, Callable[[dict[str, Any], str, set[str]], None]] = {
     "hydroarm.sb3.make_vec_env(": _sb3,
     "hydroarm.Plant(": _plant,
     "native_batch(": _native_batch,
+    "env.get_state(": _snapshot,
 }
 
 

@@ -12,13 +12,19 @@ computed in Rust; this package re-exports the native module ``hydroarm._native``
 # Importing the package registers the Gymnasium environments:
 from hydroarm import envs  # noqa: F401
 from hydroarm._native import (
+    ActionError,
+    BusyError,
     ConfigError,
     HydroarmError,
+    LengthError,
     Plant,
     PlantParams,
+    ResetNeeded,
+    StateError,
+    ThreadPoolError,
     __version__,
 )
-from hydroarm.envs import TrackingEnv, TrackingVectorEnv
+from hydroarm.envs import EnvState, TrackingEnv, TrackingVectorEnv
 from hydroarm.evaluate import (
     PAPER_BASELINES,
     EvaluationResult,
@@ -28,11 +34,18 @@ from hydroarm.evaluate import (
 
 __all__ = [
     "PAPER_BASELINES",
+    "ActionError",
+    "BusyError",
     "ConfigError",
+    "EnvState",
     "EvaluationResult",
     "HydroarmError",
+    "LengthError",
     "Plant",
     "PlantParams",
+    "ResetNeeded",
+    "StateError",
+    "ThreadPoolError",
     "TrackingEnv",
     "TrackingVectorEnv",
     "__version__",

@@ -9,6 +9,12 @@ __all__ = [
     "__version__",
     "HydroarmError",
     "ConfigError",
+    "ActionError",
+    "LengthError",
+    "ResetNeeded",
+    "BusyError",
+    "StateError",
+    "ThreadPoolError",
     "PlantParams",
     "Plant",
     "VecEnv",
@@ -29,6 +35,24 @@ class HydroarmError(Exception):
 
 class ConfigError(HydroarmError, ValueError):
     """A parameter or option is invalid; the message names it and its value."""
+
+class ActionError(HydroarmError, ValueError):
+    """An action of the wrong shape, or with a NaN or infinite value."""
+
+class LengthError(HydroarmError, ValueError):
+    """A per-environment argument (seeds, mask) has the wrong number of entries."""
+
+class ResetNeeded(HydroarmError, RuntimeError):
+    """A step before the first reset(), or of an ended episode with autoreset disabled."""
+
+class BusyError(HydroarmError, RuntimeError):
+    """Another thread is using this environment."""
+
+class StateError(HydroarmError, ValueError):
+    """A state snapshot that cannot be restored into this environment."""
+
+class ThreadPoolError(HydroarmError, RuntimeError):
+    """The worker threads could not be started."""
 
 @final
 class PlantParams:
@@ -140,21 +164,6 @@ class VecEnv:
     def episode_steps(self) -> int: ...
     @property
     def config(self) -> str: ...
-    @property
-    def obs(self) -> NDArray[np.float32]: ...
-    @property
-    def rewards(self) -> NDArray[np.float64]: ...
-    @property
-    def terminated(self) -> NDArray[np.bool_]: ...
-    @property
-    def truncated(self) -> NDArray[np.bool_]: ...
-    @property
-    def final_obs(self) -> NDArray[np.float32]: ...
-    @property
-    def has_final(self) -> NDArray[np.bool_]: ...
-    @property
-    def reward_terms(self) -> NDArray[np.float64]: ...
-    @property
-    def diverged(self) -> NDArray[np.uint8]: ...
-    @property
-    def render_state(self) -> NDArray[np.float64]: ...
+    def buffers(self) -> dict[str, NDArray[Any]]: ...
+    def get_state(self, index: int) -> bytes: ...
+    def set_state(self, index: int, state: bytes) -> None: ...

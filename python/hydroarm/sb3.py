@@ -145,17 +145,17 @@ class HydroarmVecEnv(VecEnv):
         actions, self._actions = self._actions, None
         # SB3's per-environment infos straight from the batch's arrays
         # (TrackingVectorEnv.native), not through gymnasium's dict-of-arrays infos.
-        native = self.env.native
+        native, out = self.env.native, self.env.outputs
         native.step(check_actions(actions, (self.num_envs, 2)))
         if self.render_mode == "human":
             self.env.render()
-        obs = native.obs.copy()
-        rewards = native.rewards.astype(np.float32)
-        terminated = native.terminated
-        truncated = native.truncated
+        obs = out.obs.copy()
+        rewards = out.rewards.astype(np.float32)
+        terminated = out.terminated
+        truncated = out.truncated
         dones = terminated | truncated
-        terms = native.reward_terms.tolist()
-        diverged = native.diverged.tolist()
+        terms = out.reward_terms.tolist()
+        diverged = out.diverged.tolist()
         time_limit = (truncated & ~terminated).tolist()
         infos: list[dict[str, Any]] = [
             {
@@ -168,7 +168,7 @@ class HydroarmVecEnv(VecEnv):
             for t, d, limit in zip(terms, diverged, time_limit, strict=True)
         ]
         for i in np.flatnonzero(dones):
-            infos[i]["terminal_observation"] = native.final_obs[i].copy()
+            infos[i]["terminal_observation"] = out.final_obs[i].copy()
             infos[i]["episode_metrics"] = self.env.episode_metrics(int(i))
         return obs, rewards, dones, infos
 

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{check, Result};
 
 /// The estimates `x̂1` (angle), `x̂2` (velocity), `x̂3` (lumped disturbance).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ObserverState {
     /// Angle estimate `x̂1` (rad).
     pub xhat1: Vector2<f64>,

@@ -337,7 +337,16 @@ impl EnvConfig {
 
     /// The baseline configuration this environment runs.
     pub fn baseline_config(&self) -> Result<BaselineConfig> {
-        let mut b = BaselineConfig::from_name(&self.baseline)?;
+        let mut b = BaselineConfig::from_name(&self.baseline).map_err(|e| match e {
+            hydroarm_control::ControlError::UnknownName { name, expected, .. } => {
+                crate::error::invalid(
+                    "baseline",
+                    format!("{name:?}"),
+                    &format!("must be one of: {expected}"),
+                )
+            }
+            other => other.into(),
+        })?;
         b.observer_params = self.observer_params;
         b.law_params = self.law_params;
         b.limiter = self.limiter;

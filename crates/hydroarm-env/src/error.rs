@@ -1,7 +1,7 @@
 //! Errors of the environment crate.
 
 /// What can go wrong when a simulation or environment is built or stepped.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 #[non_exhaustive]
 pub enum EnvError {
     /// A configuration field is outside its domain; names the field and the value.
@@ -14,12 +14,55 @@ pub enum EnvError {
         /// What the value must satisfy.
         reason: String,
     },
-    /// An action that cannot be applied (wrong length, NaN or infinite).
-    #[error("invalid action: {0}")]
-    InvalidAction(String),
-    /// A call that is not valid in the environment's current state.
-    #[error("{0}")]
-    InvalidState(String),
+    /// An action value that is NaN or infinite.
+    #[error("invalid action: environment {env} joint {joint} is {value}; actions must be finite")]
+    InvalidAction {
+        /// The environment's index in the batch.
+        env: usize,
+        /// The joint (0 or 1).
+        joint: usize,
+        /// The rejected value.
+        value: f64,
+    },
+    /// An argument or buffer with one entry (or row) per environment has the wrong length.
+    #[error("{what} has {got} entries, expected {expected}")]
+    WrongLength {
+        /// What was passed.
+        what: &'static str,
+        /// Its length.
+        got: usize,
+        /// The length it must have.
+        expected: usize,
+    },
+    /// A step before the first reset, or of an ended episode with autoreset disabled.
+    #[error("{}", match env {
+        None => "call reset() before step()".to_owned(),
+        Some(i) => format!("environment {i}'s episode has ended and autoreset is disabled: reset it first"),
+    })]
+    NotReset {
+        /// The environment whose episode ended; `None` before the first reset.
+        env: Option<usize>,
+    },
+    /// A state snapshot that cannot be restored here.
+    #[error("invalid state: {0}")]
+    Snapshot(String),
+    /// An environment index past the end of the batch.
+    #[error("environment index {index} out of range for {len} environments")]
+    IndexOutOfRange {
+        /// The index.
+        index: usize,
+        /// The number of environments.
+        len: usize,
+    },
+    /// The worker threads could not be started.
+    #[error("cannot start {threads} worker threads")]
+    ThreadPool {
+        /// The number asked for.
+        threads: usize,
+        /// Why the pool could not be built.
+        #[source]
+        source: std::sync::Arc<rayon::ThreadPoolBuildError>,
+    },
     /// The plant parameters are invalid.
     #[error(transparent)]
     Plant(#[from] hydroarm_plant::PlantError),

@@ -25,6 +25,6 @@ pub use error::{EnvError, Result};
 pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};
 pub use metrics::{Metrics, MetricsAccumulator, MetricsLanes, Sample, SampleLanes};
 pub use vec_env::{
-    Buffers, Divergence, Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES, RENDER_WIDTH,
-    REWARD_TERMS,
+    Buffers, Divergence, EnvSnapshot, Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
+    RENDER_WIDTH, REWARD_TERMS,
 };

@@ -8,9 +8,10 @@
 
 use hydroarm_plant::{Lanes, Mask, Pair};
 use serde::{Deserialize, Serialize};
+use serde_big_array::BigArray;
 
 /// Mean, RMS and max of `|x|` over the samples, per lane.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct AbsStats<const L: usize> {
     sum_abs: Pair<L>,
     sum_sq: Pair<L>,
@@ -113,9 +114,11 @@ impl From<&Sample> for SampleLanes<1> {
 
 /// Running sums of the metrics of `L` episodes or runs, one lane each;
 /// allocation-free. [`MetricsAccumulator`] is one lane of it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MetricsLanes<const L: usize> {
+    #[serde(with = "BigArray")]
     count: [u64; L],
+    #[serde(with = "BigArray")]
     pairs: [u64; L],
     tracking: AbsStats<L>,
     observer_angle: AbsStats<L>,
@@ -126,6 +129,7 @@ pub struct MetricsLanes<const L: usize> {
     chatter_sq: Pair<L>,
     last_tau: Pair<L>,
     has_last: Mask<L>,
+    #[serde(with = "BigArray")]
     dt: [f64; L],
 }
 
@@ -215,7 +219,7 @@ impl<const L: usize> MetricsLanes<L> {
 }
 
 /// Running sums of the metrics of one episode or run; allocation-free.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct MetricsAccumulator(MetricsLanes<1>);
 
 impl MetricsAccumulator {

@@ -23,12 +23,13 @@ use hydroarm_plant::{Lanes, Mask, Model, Pair, State, StateLanes};
 use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
 
 use crate::error::{check_in, invalid, Result};
 use crate::metrics::SampleLanes;
 
 /// The evolving state of one closed loop.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Lane {
     /// True plant state.
     pub state: State,

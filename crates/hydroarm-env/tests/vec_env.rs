@@ -439,7 +439,7 @@ fn same_step_autoreset_keeps_the_final_observation() {
     assert!(buf.truncated[0] && buf.has_final[0]);
     assert_ne!(buf.final_obs, buf.obs);
     // The observation is the next episode's first: its clock is back at zero.
-    assert_eq!(buf.render[8], 0.0);
+    assert_eq!(buf.render_state[8], 0.0);
     assert_eq!(env.episode_metrics(0).samples, 400);
 }
 
@@ -467,7 +467,7 @@ fn next_step_autoreset_and_disabled() {
         !buf.truncated[0] && buf.rewards[0] == 0.0,
         "the step after the end only resets"
     );
-    assert_eq!(buf.render[8], 0.0);
+    assert_eq!(buf.render_state[8], 0.0);
 
     let mut env = VecEnv::new(
         EnvConfig {
@@ -620,4 +620,92 @@ fn values_outside_their_domain_are_refused_naming_field_and_domain() {
         assert!(err.contains(&format!("`{field}`")), "{field}: {err}");
         assert!(err.contains(domain), "{field}: {err}");
     }
+}
+
+/// Steps environment `i` of `env` `steps` times with fixed actions and
+/// returns its observations and rewards.
+fn continue_env(
+    env: &mut VecEnv,
+    buf: &mut Buffers,
+    i: usize,
+    steps: usize,
+) -> Vec<(Vec<f32>, f64)> {
+    let (n, d) = (env.num_envs(), env.obs_dim());
+    (0..steps)
+        .map(|k| {
+            let actions: Vec<f64> = (0..2 * n)
+                .map(|j| ((k * 5 + j % 2) as f64 * 0.61).cos() * 0.4)
+                .collect();
+            env.step(&actions, buf.outputs()).unwrap();
+            (buf.obs[d * i..d * (i + 1)].to_vec(), buf.rewards[i])
+        })
+        .collect()
+}
+
+#[test]
+fn a_restored_snapshot_continues_bit_for_bit_in_any_batch() {
+    // Randomised plants, sensor noise, and the default random splines with
+    // sines + Ornstein–Uhlenbeck + impulses: every part of the state matters.
+    let config = EnvConfig {
+        autoreset: Autoreset::SameStep,
+        // 50 agent steps per episode.
+        duration: 50.0 * 10.0 * EnvConfig::default().dt_ctrl,
+        frame_skip: 10,
+        ..varied(Control::Residual)
+    };
+    let mut env = VecEnv::new(config.clone(), 3).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(11), None, None, buf.outputs()).unwrap();
+    continue_env(&mut env, &mut buf, 1, 37);
+    let snapshot = env.snapshot(1).unwrap();
+    let bytes = snapshot.to_bytes();
+    let expected = continue_env(&mut env, &mut buf, 1, 60);
+
+    // The same environment, restored; then a fresh batch of another size and
+    // thread count, restored at index 0 from the bytes.
+    env.restore(1, &snapshot, buf.outputs()).unwrap();
+    assert_eq!(continue_env(&mut env, &mut buf, 1, 60), expected);
+    let other = EnvConfig {
+        num_threads: 2,
+        ..config.clone()
+    };
+    let mut fresh = VecEnv::new(other, 9).unwrap();
+    let mut fbuf = Buffers::for_env(&fresh);
+    fresh.reset(Some(999), None, None, fbuf.outputs()).unwrap();
+    let decoded = hydroarm_env::EnvSnapshot::from_bytes(&bytes).unwrap();
+    fresh.restore(0, &decoded, fbuf.outputs()).unwrap();
+    assert_eq!(continue_env(&mut fresh, &mut fbuf, 0, 60), expected);
+    // The 60 steps after the snapshot cross an episode end and its reset.
+    assert_eq!(env.episode_steps(), 50);
+}
+
+#[test]
+fn snapshots_of_another_configuration_or_garbage_are_refused_untouched() {
+    let config = varied(Control::Direct);
+    let mut env = VecEnv::new(config.clone(), 2).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(3), None, None, buf.outputs()).unwrap();
+    let snapshot = env.snapshot(0).unwrap();
+
+    let other = EnvConfig {
+        sensor_noise: 2e-4,
+        ..config
+    };
+    let mut env2 = VecEnv::new(other, 2).unwrap();
+    let mut buf2 = Buffers::for_env(&env2);
+    env2.reset(Some(3), None, None, buf2.outputs()).unwrap();
+    let before = (buf2.obs.clone(), env2.state(0));
+    let err = env2.restore(0, &snapshot, buf2.outputs()).unwrap_err();
+    assert!(err.to_string().contains("another configuration"), "{err}");
+    assert_eq!((buf2.obs.clone(), env2.state(0)), before);
+
+    let mut bytes = snapshot.to_bytes();
+    assert!(hydroarm_env::EnvSnapshot::from_bytes(&bytes[..bytes.len() / 2]).is_err());
+    bytes[0] ^= 0xff;
+    let err = hydroarm_env::EnvSnapshot::from_bytes(&bytes).unwrap_err();
+    assert!(
+        err.to_string().contains("not a hydroarm environment state"),
+        "{err}"
+    );
+    assert!(env.snapshot(2).is_err());
 }

@@ -11,17 +11,20 @@
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
+use serde::{Deserialize, Serialize};
+use serde_big_array::BigArray;
+
 /// `L` lanes of `f64`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(transparent)]
-pub struct Lanes<const L: usize>(pub [f64; L]);
+pub struct Lanes<const L: usize>(#[serde(with = "BigArray")] pub [f64; L]);
 
 /// A per-joint pair of lanes.
 pub type Pair<const L: usize> = [Lanes<L>; 2];
 
 /// `L` lanes of booleans, the result of a lane-wise comparison.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Mask<const L: usize>(pub [bool; L]);
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Mask<const L: usize>(#[serde(with = "BigArray")] pub [bool; L]);
 
 /// `L` lanes of `u64`, for bit manipulation of floats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

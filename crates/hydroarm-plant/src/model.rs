@@ -11,6 +11,7 @@
 //! `C θ̇ + cm + τd + G`.
 
 use nalgebra::{Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
 
 use crate::drag::signed_square_moments_lanes;
 use crate::error::Result;
@@ -19,7 +20,7 @@ use crate::params::{AddedMass, PlantParams};
 use crate::trig::Trig;
 
 /// Joint angles and rates `x = [θ1, θ2, θ̇1, θ̇2]`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct State {
     /// Joint angles `θ` (rad): θ1 from the horizontal, θ2 relative to link 1.
     pub theta: Vector2<f64>,
@@ -369,7 +370,11 @@ impl Model<1> {
 ///
 /// The scalar methods here are one lane of [`Model`], the batched model the
 /// control tick runs on, so both give the same bits.
-#[derive(Debug, Clone, Copy, PartialEq)]
+///
+/// It serialises as its [`PlantParams`] and is rebuilt from them, which
+/// gives the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(into = "PlantParams", try_from = "PlantParams")]
 pub struct Plant {
     params: PlantParams,
     model: Model<1>,
@@ -387,6 +392,20 @@ fn state_lanes(s: &State) -> StateLanes<1> {
     StateLanes {
         theta: lanes(&s.theta),
         theta_dot: lanes(&s.theta_dot),
+    }
+}
+
+impl From<Plant> for PlantParams {
+    fn from(plant: Plant) -> Self {
+        plant.params
+    }
+}
+
+impl TryFrom<PlantParams> for Plant {
+    type Error = crate::PlantError;
+
+    fn try_from(params: PlantParams) -> Result<Self> {
+        Plant::new(params)
     }
 }
 

@@ -3,7 +3,8 @@
 //!
 //! Configuration crosses the boundary as JSON. A user's keyword arguments
 //! are merged into the defaults ([`merge`]) and deserialised by serde with
-//! unknown fields rejected, so every error names its field.
+//! unknown fields rejected; `serde_path_to_error` gives the dotted path of
+//! the field that failed (`reward.w_uu`), so every error names its field.
 //!
 //! The native `VecEnv` owns numpy output arrays allocated once; `step` reads
 //! the action array without copying when it is C-contiguous float64, releases
@@ -13,17 +14,17 @@ use std::time::Instant;
 
 use hydroarm_control::{list_baselines, BaselineConfig};
 use hydroarm_env::{
-    evaluate as run_evaluate, Control, EnvConfig, EvaluateConfig, Evaluation, Metrics, Outputs,
-    VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES, RENDER_WIDTH, REWARD_TERMS,
+    evaluate as run_evaluate, Control, EnvConfig, EnvSnapshot, EvaluateConfig, Evaluation, Metrics,
+    Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
 };
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 use serde_json::Value;
 
 use crate::convert::{as_f64_array, check_finite, check_shape};
-use crate::errors::{config_error, NativeError};
+use crate::errors::{config_error, Kind, NativeError};
 
 /// Merges `patch` into `base`: objects key by key, recursively; a tagged
 /// object (`"kind"`) whose kind changes is replaced whole; anything else is
@@ -60,7 +61,10 @@ fn parse_patch(patch_json: &str) -> PyResult<Value> {
 /// Deserialises `T` from `base` with `patch` merged in.
 fn merged<T: serde::de::DeserializeOwned>(mut base: Value, patch_json: &str) -> PyResult<T> {
     merge(&mut base, parse_patch(patch_json)?);
-    serde_json::from_value(base).map_err(|e| config_error(format!("invalid config: {e}")))
+    serde_path_to_error::deserialize(base).map_err(|e| {
+        let path = e.path().to_string();
+        config_error(format!("invalid config `{path}`: {}", e.into_inner()))
+    })
 }
 
 fn to_json<T: serde::Serialize>(value: &T) -> Value {
@@ -199,49 +203,84 @@ fn evaluate(py: Python<'_>, baseline: &str, patch_json: &str) -> PyResult<PyEval
     })
 }
 
-/// A batch of environments stepped together in native code.
-#[pyclass(module = "hydroarm._native", name = "VecEnv")]
-struct PyVecEnv {
-    env: VecEnv,
-    config: String,
-    obs: Py<PyArray2<f32>>,
-    rewards: Py<PyArray1<f64>>,
-    terminated: Py<PyArray1<bool>>,
-    truncated: Py<PyArray1<bool>>,
-    final_obs: Py<PyArray2<f32>>,
-    has_final: Py<PyArray1<bool>>,
-    reward_terms: Py<PyArray2<f64>>,
-    diverged: Py<PyArray1<u8>>,
-    render: Py<PyArray2<f64>>,
+/// Declares `PyVecEnv` with one numpy array per output buffer of
+/// [`hydroarm_env::output_buffers!`], the one list of them.
+macro_rules! py_vec_env {
+    ($($(#[$doc:meta])* $name:ident : $ty:ty, $width:expr, $matrix:literal;)*) => {
+        /// A batch of environments stepped together in native code.
+        #[pyclass(module = "hydroarm._native", name = "VecEnv")]
+        struct PyVecEnv {
+            env: VecEnv,
+            config: String,
+            $($(#[$doc])* $name: Py<PyArrayDyn<$ty>>,)*
+        }
+
+        impl PyVecEnv {
+            /// Wraps `env`, allocating its output arrays once.
+            fn wrap(py: Python<'_>, env: VecEnv, config: String) -> Self {
+                let (n, d) = (env.num_envs(), env.obs_dim());
+                let shape = |width: usize, matrix: bool| if matrix { vec![n, width] } else { vec![n] };
+                Self {
+                    $($name: PyArrayDyn::<$ty>::zeros(py, shape(($width)(d), $matrix), false).unbind(),)*
+                    env,
+                    config,
+                }
+            }
+
+            /// Every output array by name.
+            fn buffer_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                let dict = PyDict::new(py);
+                $(dict.set_item(stringify!($name), self.$name.bind(py))?;)*
+                Ok(dict)
+            }
+
+            /// Runs `f` with every output array borrowed mutably, the GIL released.
+            fn with_outputs<R: Send>(
+                &mut self,
+                py: Python<'_>,
+                f: impl FnOnce(&mut VecEnv, Outputs<'_>) -> R + Send,
+            ) -> R {
+                $(let mut $name = self.$name.bind(py).readwrite();)*
+                let contiguous = "output buffers are C-contiguous";
+                let out = Outputs { $($name: $name.as_slice_mut().expect(contiguous),)* };
+                let env = &mut self.env;
+                py.detach(move || f(env, out))
+            }
+        }
+    };
 }
 
-/// Runs `f` with every output buffer borrowed mutably, the GIL released.
-macro_rules! with_outputs {
-    ($self:ident, $py:ident, |$env:ident, $out:ident| $body:expr) => {{
-        let mut obs = $self.obs.bind($py).readwrite();
-        let mut rewards = $self.rewards.bind($py).readwrite();
-        let mut terminated = $self.terminated.bind($py).readwrite();
-        let mut truncated = $self.truncated.bind($py).readwrite();
-        let mut final_obs = $self.final_obs.bind($py).readwrite();
-        let mut has_final = $self.has_final.bind($py).readwrite();
-        let mut reward_terms = $self.reward_terms.bind($py).readwrite();
-        let mut diverged = $self.diverged.bind($py).readwrite();
-        let mut render = $self.render.bind($py).readwrite();
-        let contiguous = "output buffers are C-contiguous";
-        let $out = Outputs {
-            obs: obs.as_slice_mut().expect(contiguous),
-            rewards: rewards.as_slice_mut().expect(contiguous),
-            terminated: terminated.as_slice_mut().expect(contiguous),
-            truncated: truncated.as_slice_mut().expect(contiguous),
-            final_obs: final_obs.as_slice_mut().expect(contiguous),
-            has_final: has_final.as_slice_mut().expect(contiguous),
-            reward_terms: reward_terms.as_slice_mut().expect(contiguous),
-            diverged: diverged.as_slice_mut().expect(contiguous),
-            render: render.as_slice_mut().expect(contiguous),
-        };
-        let $env = &mut $self.env;
-        $py.detach(move || $body)
-    }};
+hydroarm_env::output_buffers!(py_vec_env);
+
+/// A `BusyError`: another thread holds the environment.
+fn busy() -> PyErr {
+    Kind::Busy.err(
+        "another thread is using this environment (stepping, resetting or reading it); \
+         an environment is used by one thread at a time: give each thread its own",
+    )
+}
+
+/// The environment for reading, or `BusyError`.
+fn read<'py>(slf: &Bound<'py, PyVecEnv>) -> PyResult<PyRef<'py, PyVecEnv>> {
+    slf.try_borrow().map_err(|_| busy())
+}
+
+/// The environment for writing, or `BusyError`.
+fn write<'py>(slf: &Bound<'py, PyVecEnv>) -> PyResult<PyRefMut<'py, PyVecEnv>> {
+    slf.try_borrow_mut().map_err(|_| busy())
+}
+
+/// A `ValueError` about an action as an `ActionError` (a `TypeError` stays one).
+fn action_error(err: PyErr) -> PyErr {
+    Python::attach(|py| {
+        if err.is_instance_of::<PyValueError>(py) {
+            let action = Kind::Action.err(err.value(py).to_string());
+            action.set_cause(py, err.cause(py));
+            action
+        } else {
+            err
+        }
+    })
 }
 
 #[pymethods]
@@ -256,47 +295,34 @@ impl PyVecEnv {
         let config: EnvConfig = merged(base, patch_json)?;
         let resolved = to_json(&config).to_string();
         let env = VecEnv::new(config, num_envs).map_err(NativeError::from)?;
-        let (n, d) = (num_envs, env.obs_dim());
-        Ok(Self {
-            config: resolved,
-            obs: PyArray2::zeros(py, [n, d], false).unbind(),
-            rewards: PyArray1::zeros(py, n, false).unbind(),
-            terminated: PyArray1::from_vec(py, vec![false; n]).unbind(),
-            truncated: PyArray1::from_vec(py, vec![false; n]).unbind(),
-            final_obs: PyArray2::zeros(py, [n, d], false).unbind(),
-            has_final: PyArray1::from_vec(py, vec![false; n]).unbind(),
-            reward_terms: PyArray2::zeros(py, [n, REWARD_TERMS], false).unbind(),
-            diverged: PyArray1::zeros(py, n, false).unbind(),
-            render: PyArray2::zeros(py, [n, RENDER_WIDTH], false).unbind(),
-            env,
-        })
+        Ok(Self::wrap(py, env, resolved))
     }
 
     /// Resets the environments selected by `mask` (all if None); see the
     /// seeding rules of `TrackingVectorEnv.reset`.
     #[pyo3(signature = (seed = None, seeds = None, mask = None))]
     fn reset(
-        &mut self,
-        py: Python<'_>,
+        slf: &Bound<'_, Self>,
         seed: Option<u64>,
         seeds: Option<Vec<u64>>,
         mask: Option<Vec<bool>>,
     ) -> PyResult<()> {
-        with_outputs!(self, py, |env, out| env.reset(
-            seed,
-            seeds.as_deref(),
-            mask.as_deref(),
-            out
-        ))
-        .map_err(NativeError::from)?;
+        let py = slf.py();
+        write(slf)?
+            .with_outputs(py, |env, out| {
+                env.reset(seed, seeds.as_deref(), mask.as_deref(), out)
+            })
+            .map_err(NativeError::from)?;
         Ok(())
     }
 
     /// Steps every environment with `actions` of shape `(num_envs, 2)`.
-    fn step(&mut self, py: Python<'_>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
-        let n = self.env.num_envs();
-        let array = as_f64_array(actions, "actions")?;
-        check_shape("actions", array.shape(), &[n, 2])?;
+    fn step(slf: &Bound<'_, Self>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
+        let py = slf.py();
+        let mut this = write(slf)?;
+        let n = this.env.num_envs();
+        let array = as_f64_array(actions, "actions").map_err(action_error)?;
+        check_shape("actions", array.shape(), &[n, 2]).map_err(action_error)?;
         let copied;
         let values: &[f64] = match array.as_slice() {
             Ok(slice) => slice,
@@ -305,105 +331,87 @@ impl PyVecEnv {
                 &copied
             }
         };
-        check_finite("actions", values, &[n, 2])?;
-        with_outputs!(self, py, |env, out| env.step(values, out)).map_err(NativeError::from)?;
+        check_finite("actions", values, &[n, 2]).map_err(action_error)?;
+        this.with_outputs(py, |env, out| env.step(values, out))
+            .map_err(NativeError::from)?;
         Ok(())
     }
 
     /// The metrics of environment `index`'s last finished episode.
-    fn episode_metrics<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
-        self.check_index(index)?;
-        metrics_dict(py, &self.env.episode_metrics(index))
+    fn episode_metrics<'py>(slf: &Bound<'py, Self>, index: usize) -> PyResult<Bound<'py, PyDict>> {
+        let this = read(slf)?;
+        this.check_index(index)?;
+        metrics_dict(slf.py(), &this.env.episode_metrics(index))
     }
 
     /// The true plant parameters of environment `index`'s episode, as JSON.
-    fn plant_params(&self, index: usize) -> PyResult<String> {
-        self.check_index(index)?;
-        Ok(to_json(&self.env.plant_params(index)).to_string())
+    fn plant_params(slf: &Bound<'_, Self>, index: usize) -> PyResult<String> {
+        let this = read(slf)?;
+        this.check_index(index)?;
+        Ok(to_json(&this.env.plant_params(index)).to_string())
     }
 
     /// The true state `[θ1, θ2, θ̇1, θ̇2]` of environment `index`.
-    fn state(&self, index: usize) -> PyResult<[f64; 4]> {
-        self.check_index(index)?;
-        Ok(self.env.state(index).to_array())
+    fn state(slf: &Bound<'_, Self>, index: usize) -> PyResult<[f64; 4]> {
+        let this = read(slf)?;
+        this.check_index(index)?;
+        Ok(this.env.state(index).to_array())
+    }
+
+    /// The complete state of environment `index` as bytes: plant, observer,
+    /// pending measurement, scenario cursors and random streams, counters
+    /// and metric sums. `set_state` continues from it bit for bit.
+    fn get_state<'py>(slf: &Bound<'py, Self>, index: usize) -> PyResult<Bound<'py, PyBytes>> {
+        let snapshot = read(slf)?.env.snapshot(index).map_err(NativeError::from)?;
+        Ok(PyBytes::new(slf.py(), &snapshot.to_bytes()))
+    }
+
+    /// Puts environment `index` in the state `state` (from `get_state` of an
+    /// environment of the same configuration) and rewrites its outputs: the
+    /// observation of that state, zero reward and flags. Anything else raises
+    /// `StateError` and leaves the environment untouched.
+    fn set_state(slf: &Bound<'_, Self>, index: usize, state: &[u8]) -> PyResult<()> {
+        let snapshot = EnvSnapshot::from_bytes(state).map_err(NativeError::from)?;
+        let py = slf.py();
+        write(slf)?
+            .with_outputs(py, |env, out| env.restore(index, &snapshot, out))
+            .map_err(NativeError::from)?;
+        Ok(())
     }
 
     /// Number of environments.
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.env.num_envs()
+    fn num_envs(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(read(slf)?.env.num_envs())
     }
 
     /// Length of one observation.
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
+    fn obs_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(read(slf)?.env.obs_dim())
     }
 
     /// Agent steps per episode.
     #[getter]
-    fn episode_steps(&self) -> u64 {
-        self.env.episode_steps()
+    fn episode_steps(slf: &Bound<'_, Self>) -> PyResult<u64> {
+        Ok(read(slf)?.env.episode_steps())
     }
 
     /// The resolved configuration, as JSON.
     #[getter]
-    fn config(&self) -> &str {
-        &self.config
+    fn config(slf: &Bound<'_, Self>) -> PyResult<String> {
+        Ok(read(slf)?.config.clone())
     }
 
-    /// Observations, `(num_envs, obs_dim)` float32; rewritten in place by `reset` and `step`.
-    #[getter]
-    fn obs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
-        self.obs.bind(py).clone()
-    }
-
-    /// Rewards, `(num_envs,)` float64.
-    #[getter]
-    fn rewards<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.rewards.bind(py).clone()
-    }
-
-    /// Terminated flags, `(num_envs,)` bool.
-    #[getter]
-    fn terminated<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        self.terminated.bind(py).clone()
-    }
-
-    /// Truncated flags, `(num_envs,)` bool.
-    #[getter]
-    fn truncated<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        self.truncated.bind(py).clone()
-    }
-
-    /// Final observations of episodes reset in the same step (same-step autoreset).
-    #[getter]
-    fn final_obs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
-        self.final_obs.bind(py).clone()
-    }
-
-    /// Whether `final_obs` holds a final observation, `(num_envs,)` bool.
-    #[getter]
-    fn has_final<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        self.has_final.bind(py).clone()
-    }
-
-    /// Unweighted reward terms `(num_envs, 3)`: tracking, torque, action rate.
-    #[getter]
-    fn reward_terms<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        self.reward_terms.bind(py).clone()
-    }
-
-    /// Divergence codes `(num_envs,)` uint8: 0 none, 1 max_error, 2 non_finite.
-    #[getter]
-    fn diverged<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
-        self.diverged.bind(py).clone()
-    }
-
-    /// Render state `(num_envs, 9)`: θ1, θ2, θ̇1, θ̇2, θd1, θd2, τ1, τ2, t.
-    #[getter]
-    fn render_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        self.render.bind(py).clone()
+    /// The output arrays by name, each with one entry (or row) per
+    /// environment, rewritten in place by `reset` and `step`: `obs` and
+    /// `final_obs` `(num_envs, obs_dim)` float32; `rewards` float64;
+    /// `terminated`, `truncated`, `has_final` bool; `reward_terms`
+    /// `(num_envs, 3)` float64 (tracking, torque, action rate); `diverged`
+    /// uint8 (0 none, 1 max_error, 2 non_finite); `render_state`
+    /// `(num_envs, 9)` float64 (θ1, θ2, θ̇1, θ̇2, θd1, θd2, τ1, τ2, t).
+    fn buffers<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {
+        read(slf)?.buffer_dict(slf.py())
     }
 }
 

@@ -3,7 +3,13 @@
 //! ```text
 //! Exception
 //!  └── HydroarmError              anything hydroarm raises on purpose
-//!       └── ConfigError           (also a ValueError) a parameter or option is invalid
+//!       ├── ConfigError           (also ValueError) a parameter or option is invalid
+//!       ├── ActionError           (also ValueError) an action of the wrong shape, NaN or inf
+//!       ├── LengthError           (also ValueError) a per-environment argument of the wrong length
+//!       ├── ResetNeeded           (also RuntimeError) a step before reset, or of an ended episode
+//!       ├── BusyError             (also RuntimeError) another thread is using the environment
+//!       ├── StateError            (also ValueError) a snapshot that does not fit the environment
+//!       └── ThreadPoolError       (also RuntimeError) worker threads could not start
 //! ```
 //!
 //! Each Rust error variant maps to one class here (as polars'
@@ -16,7 +22,7 @@ use hydroarm_control::ControlError;
 use hydroarm_env::EnvError;
 use hydroarm_plant::PlantError;
 use hydroarm_scenario::ScenarioError;
-use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyType};
@@ -28,43 +34,136 @@ pyo3::create_exception!(
     "Base class of the errors hydroarm raises."
 );
 
-const CONFIG_ERROR_DOC: &str =
-    "A parameter or option is invalid; the message names it and its value.\n\n\
-     Also a ValueError, so ``except ValueError`` catches it.";
+/// The subclasses of `HydroarmError`, each also a builtin class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// `ConfigError(HydroarmError, ValueError)`.
+    Config,
+    /// `ActionError(HydroarmError, ValueError)`.
+    Action,
+    /// `LengthError(HydroarmError, ValueError)`.
+    Length,
+    /// `ResetNeeded(HydroarmError, RuntimeError)`.
+    ResetNeeded,
+    /// `BusyError(HydroarmError, RuntimeError)`.
+    Busy,
+    /// `StateError(HydroarmError, ValueError)`.
+    State,
+    /// `ThreadPoolError(HydroarmError, RuntimeError)`.
+    ThreadPool,
+}
 
-static CONFIG_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+const KINDS: [Kind; 7] = [
+    Kind::Config,
+    Kind::Action,
+    Kind::Length,
+    Kind::ResetNeeded,
+    Kind::Busy,
+    Kind::State,
+    Kind::ThreadPool,
+];
 
-/// The `ConfigError(HydroarmError, ValueError)` class.
-///
-/// `create_exception!` takes a single base, so the class is made by calling
-/// `type(name, bases, namespace)` once and kept for the interpreter's life.
-pub fn config_error_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
-    CONFIG_ERROR
-        .get_or_try_init(py, || {
-            let bases = (
-                py.get_type::<HydroarmError>(),
-                py.get_type::<PyValueError>(),
-            );
-            let namespace = PyDict::new(py);
-            namespace.set_item("__module__", "hydroarm._native")?;
-            namespace.set_item("__qualname__", "ConfigError")?;
-            namespace.set_item("__doc__", CONFIG_ERROR_DOC)?;
-            let class = py
-                .get_type::<PyType>()
-                .call1(("ConfigError", bases, namespace))?
-                .cast_into::<PyType>()?;
-            Ok::<_, PyErr>(class.unbind())
+impl Kind {
+    /// Class name, whether its builtin base is `ValueError` (else
+    /// `RuntimeError`), and docstring.
+    fn spec(self) -> (&'static str, bool, &'static str) {
+        match self {
+            Kind::Config => (
+                "ConfigError",
+                true,
+                "A parameter or option is invalid; the message names it (as a dotted path) \
+                 and its value.\n\nAlso a ValueError, so ``except ValueError`` catches it.",
+            ),
+            Kind::Action => (
+                "ActionError",
+                true,
+                "An action of the wrong shape, or with a NaN or infinite value; the \
+                 environments are left untouched.\n\nAlso a ValueError.",
+            ),
+            Kind::Length => (
+                "LengthError",
+                true,
+                "A per-environment argument (seeds, mask) has the wrong number of \
+                 entries.\n\nAlso a ValueError.",
+            ),
+            Kind::ResetNeeded => (
+                "ResetNeeded",
+                false,
+                "A step before the first reset(), or of an environment whose episode \
+                 ended while autoreset is disabled.\n\nAlso a RuntimeError.",
+            ),
+            Kind::Busy => (
+                "BusyError",
+                false,
+                "Another thread is using this environment; an environment is stepped \
+                 by one thread at a time (use one per thread).\n\nAlso a RuntimeError.",
+            ),
+            Kind::State => (
+                "StateError",
+                true,
+                "A state snapshot that cannot be restored into this environment (another \
+                 configuration, or not a snapshot).\n\nAlso a ValueError.",
+            ),
+            Kind::ThreadPool => (
+                "ThreadPoolError",
+                false,
+                "The worker threads could not be started; the cause says why.\n\n\
+                 Also a RuntimeError.",
+            ),
+        }
+    }
+
+    fn slot(self) -> &'static PyOnceLock<Py<PyType>> {
+        static SLOTS: [PyOnceLock<Py<PyType>>; 7] = [const { PyOnceLock::new() }; 7];
+        &SLOTS[KINDS
+            .iter()
+            .position(|&k| k == self)
+            .expect("every kind is listed")]
+    }
+
+    /// The class, made on first use by calling `type(name, bases, namespace)`
+    /// (`create_exception!` takes a single base) and kept for the interpreter's life.
+    pub fn class(self, py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+        self.slot()
+            .get_or_try_init(py, || {
+                let (name, value_error, doc) = self.spec();
+                let builtin = if value_error {
+                    py.get_type::<PyValueError>()
+                } else {
+                    py.get_type::<PyRuntimeError>()
+                };
+                let bases = (py.get_type::<HydroarmError>(), builtin);
+                let namespace = PyDict::new(py);
+                namespace.set_item("__module__", "hydroarm._native")?;
+                namespace.set_item("__qualname__", name)?;
+                namespace.set_item("__doc__", doc)?;
+                let class = py
+                    .get_type::<PyType>()
+                    .call1((name, bases, namespace))?
+                    .cast_into::<PyType>()?;
+                Ok::<_, PyErr>(class.unbind())
+            })
+            .map(|class| class.bind(py))
+    }
+
+    /// An error of this class carrying `message`.
+    pub fn err(self, message: impl Into<String>) -> PyErr {
+        let message = message.into();
+        Python::attach(|py| match self.class(py) {
+            Ok(class) => PyErr::from_type(class.clone(), message),
+            Err(err) => err,
         })
-        .map(|class| class.bind(py))
+    }
+}
+
+/// The `ConfigError` class.
+pub fn config_error_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+    Kind::Config.class(py)
 }
 
 /// A `ConfigError` carrying `message`.
 pub fn config_error(message: impl Into<String>) -> PyErr {
-    let message = message.into();
-    Python::attach(|py| match config_error_type(py) {
-        Ok(class) => PyErr::from_type(class.clone(), message),
-        Err(err) => err,
-    })
+    Kind::Config.err(message)
 }
 
 /// An error of one of the Rust crates, on its way to Python.
@@ -123,11 +222,30 @@ impl From<NativeError> for PyErr {
             // Every control and scenario error is about a parameter or a name.
             NativeError::Control(err) => config_error(err.to_string()),
             NativeError::Scenario(err) => config_error(err.to_string()),
-            NativeError::Env(err) => match err {
-                EnvError::InvalidConfig { .. } => config_error(err.to_string()),
-                EnvError::InvalidAction(_) => PyValueError::new_err(err.to_string()),
-                other => PyErr::new::<HydroarmError, _>(other.to_string()),
-            },
+            NativeError::Env(err) => {
+                let kind = match &err {
+                    EnvError::InvalidConfig { .. } => Kind::Config,
+                    EnvError::InvalidAction { .. } => Kind::Action,
+                    EnvError::WrongLength { what, .. } if what.starts_with("actions") => {
+                        Kind::Action
+                    }
+                    EnvError::WrongLength { .. } => Kind::Length,
+                    EnvError::NotReset { .. } => Kind::ResetNeeded,
+                    EnvError::Snapshot(_) => Kind::State,
+                    EnvError::IndexOutOfRange { .. } => {
+                        return pyo3::exceptions::PyIndexError::new_err(err.to_string())
+                    }
+                    EnvError::ThreadPool { source, .. } => {
+                        let err_ = Kind::ThreadPool.err(err.to_string());
+                        Python::attach(|py| {
+                            err_.set_cause(py, Some(PyRuntimeError::new_err(source.to_string())));
+                        });
+                        return err_;
+                    }
+                    _ => return PyErr::new::<HydroarmError, _>(err.to_string()),
+                };
+                kind.err(err.to_string())
+            }
         }
     }
 }
@@ -136,7 +254,10 @@ impl From<NativeError> for PyErr {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("HydroarmError", py.get_type::<HydroarmError>())?;
-    m.add("ConfigError", config_error_type(py)?)?;
+    for kind in KINDS {
+        let class = kind.class(py)?;
+        m.add(kind.spec().0, class)?;
+    }
     Ok(())
 }
 

@@ -276,7 +276,7 @@ impl DisturbanceConfig {
 }
 
 /// A built disturbance. [`Disturbance::sample`] takes non-decreasing times.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[non_exhaustive]
 pub enum Disturbance {
     /// Zero.
@@ -325,7 +325,7 @@ impl Disturbance {
 }
 
 /// Ornstein–Uhlenbeck noise per joint, advanced exactly between sample times.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct OrnsteinUhlenbeck {
     sigma: Vector2<f64>,
     tau_c: f64,
@@ -386,7 +386,7 @@ impl OrnsteinUhlenbeck {
 }
 
 /// Pre-drawn contact loads: a piecewise-constant torque.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Impulses {
     /// Times at which the value changes, increasing.
     times: Vec<f64>,

@@ -17,6 +17,7 @@
 //! by de Casteljau subdivision), never on samples, so a segment that passes
 //! [`segment_within`] satisfies its bounds at every instant.
 
+use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector2;
@@ -139,7 +140,7 @@ pub(crate) fn segment_within(
 /// Sampling finds the segment from a cursor (the last segment used, or the
 /// next one), falling back to a binary search, and evaluates three Horner
 /// polynomials per joint: no allocation, no transcendental function.
-#[derive(Debug)]
+#[derive(Debug, Serialize, Deserialize)]
 pub struct QuinticSpline {
     /// Start time of each segment, strictly increasing, the first at 0.
     starts: Vec<f64>,

@@ -476,7 +476,7 @@ impl ReferenceConfig {
 
 /// A built reference trajectory; [`Reference::sample`] is exact and
 /// allocation-free.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[non_exhaustive]
 pub enum Reference {
     /// `θd = [sin t, sin t]`.

@@ -81,7 +81,7 @@ impl ScenarioConfig {
 
 /// A built scenario: sample the reference at any time, the disturbance at
 /// non-decreasing times.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Scenario {
     /// The reference trajectory.
     pub reference: Reference,

@@ -2,12 +2,13 @@
 //! shared by the multi-sine reference, the sine disturbance and the slow bias.
 
 use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
 
 use crate::range::UniformRange;
 use crate::rng::{uniform, ScenarioRng};
 
 /// One sinusoid per joint: amplitude `a`, angular frequency `ω` (rad/s), phase `φ`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub(crate) struct SineTerm {
     /// Amplitude `a` per joint.
     pub amp: [f64; 2],
@@ -18,7 +19,7 @@ pub(crate) struct SineTerm {
 }
 
 /// `offset + Σ_k a_k sin(ω_k t + φ_k)` per joint, with its exact derivatives.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SineSum {
     offset: [f64; 2],
     terms: Vec<SineTerm>,
@@ -131,7 +132,7 @@ const RESYNC: u32 = 256;
 /// a fresh `sin`; it is recomputed exactly every 256 steps, whenever the step
 /// changes by more than one part in 10⁹, and for any irregular time. The
 /// value then differs from [`SineSum::value`] by round-off (~1e-12 N·m).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SineOscillator {
     sum: SineSum,
     /// Per sinusoid and joint: `[sin, cos]` of the phase at `t`.

@@ -38,6 +38,8 @@ from hydroarm.envs.common import (
     DIVERGED,
     METRIC_NAMES,
     REWARD_TERMS,
+    EnvState,
+    NativeOutputs,
     RenderState,
     check_actions,
 )
@@ -58,6 +60,8 @@ from hydroarm.envs.vector import TrackingVectorEnv, parse_autoreset_mode
 __all__ = [
     "CONFIG_FIELDS",
     "DIVERGED",
+    "EnvState",
+    "NativeOutputs",
     "ENV_IDS",
     "METRIC_NAMES",
     "REWARD_TERMS",

@@ -15,13 +15,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hydroarm._native import ConfigError
+from hydroarm._native import ActionError, ConfigError
 from hydroarm._native import VecEnv as NativeVecEnv
 
 __all__ = [
     "DIVERGED",
     "METRIC_NAMES",
     "REWARD_TERMS",
+    "EnvState",
+    "NativeOutputs",
     "RenderState",
     "check_actions",
 ]
@@ -77,7 +79,7 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[Any]:
 
     Raises:
         TypeError: ``actions`` are not real numbers (strings, complex, objects).
-        ValueError: their shape is not ``shape``.
+        ActionError: their shape is not ``shape`` (a ``ValueError``).
     """
     array = np.asarray(actions)
     if array.dtype.kind not in "biuf":
@@ -89,8 +91,53 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[Any]:
         else:
             raise TypeError(f"actions must be real numbers, got an array of dtype {array.dtype}")
     if array.shape != shape:
-        raise ValueError(f"actions must have shape {shape}, got shape {array.shape}")
+        raise ActionError(f"actions must have shape {shape}, got shape {array.shape}")
     return array
+
+
+@dataclass(frozen=True)
+class NativeOutputs:
+    """The output arrays of a native batch, by name (``VecEnv.buffers()``),
+    each with one entry or row per environment and rewritten in place by every
+    ``reset``, ``step`` and ``set_state``. Copy what you keep."""
+
+    obs: NDArray[np.float32]
+    """Observations, ``(num_envs, obs_dim)``."""
+    rewards: NDArray[np.float64]
+    """Rewards of the last step."""
+    terminated: NDArray[np.bool_]
+    """Episodes that ended by failure in the last step."""
+    truncated: NDArray[np.bool_]
+    """Episodes that ended by the time limit in the last step."""
+    final_obs: NDArray[np.float32]
+    """Final observations of episodes reset in the same step (same-step autoreset)."""
+    has_final: NDArray[np.bool_]
+    """Whether ``final_obs`` holds one."""
+    reward_terms: NDArray[np.float64]
+    """Unweighted reward terms ``(num_envs, 3)`` in :data:`REWARD_TERMS` order."""
+    diverged: NDArray[np.uint8]
+    """Divergence codes, indices of :data:`DIVERGED`."""
+    render_state: NDArray[np.float64]
+    """Render state rows ``(num_envs, 9)``; see :class:`RenderState`."""
+
+    @classmethod
+    def of(cls, batch: NativeVecEnv) -> NativeOutputs:
+        """The arrays of ``batch`` (a missing or unknown name is a ``TypeError``)."""
+        return cls(**batch.buffers())
+
+
+@dataclass(frozen=True)
+class EnvState:
+    """A snapshot of one environment, from ``get_state``: everything its future
+    depends on (plant, observer, pending measurement, scenario cursors and
+    random streams, counters, metric sums), so that ``set_state`` continues
+    bit for bit. Picklable; restore it into an environment of the same
+    configuration (the thread count and autoreset mode may differ)."""
+
+    native: bytes
+    """The native snapshot."""
+    reset_pending: bool = False
+    """The episode had ended and the next step resets it (next-step autoreset)."""
 
 
 @dataclass(frozen=True)
@@ -134,7 +181,7 @@ class RenderState:
         n = batch.num_envs
         if not 0 <= index < n:
             raise IndexError(f"environment index {index} out of range for {n} environments")
-        return cls.from_row(batch.render_state[index])
+        return cls.from_row(batch.buffers()["render_state"][index])
 
 
 def _seed_value(seed: Any, what: str) -> int:
@@ -154,6 +201,17 @@ class _NativeBatch:
 
     _native: NativeVecEnv
     _task: str
+
+    _outputs: NativeOutputs
+
+    def _attach(self, native: NativeVecEnv) -> None:
+        self._native = native
+        self._outputs = NativeOutputs.of(native)
+
+    @property
+    def outputs(self) -> NativeOutputs:
+        """The native batch's output arrays, by name (rewritten in place by every call)."""
+        return self._outputs
 
     @property
     def native(self) -> NativeVecEnv:

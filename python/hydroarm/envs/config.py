@@ -191,23 +191,8 @@ def config_patch(config: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _build_native(num_envs: int, task: str, patch: Mapping[str, Any]) -> NativeVecEnv:
-    """The native batch; a native error that does not name its field is retried
-    field by field to name it."""
-    try:
-        return _native.VecEnv(num_envs, to_native_json(patch), task)
-    except ConfigError as exc:
-        message = str(exc)
-        if message.startswith("invalid config `") or len(patch) == 0:
-            raise
-        for key, value in patch.items():
-            try:
-                _native.VecEnv(1, to_native_json({key: value}), task)
-            except ConfigError as single:
-                detail = str(single).removeprefix("invalid config: ")
-                if str(single).startswith("invalid config `"):
-                    raise single from exc
-                raise ConfigError(f"invalid config `{key}`: {detail}") from exc
-        raise
+    """The native batch; its ``ConfigError`` names the failing field's dotted path."""
+    return _native.VecEnv(num_envs, to_native_json(patch), task)
 
 
 def native_batch(

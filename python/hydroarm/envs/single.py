@@ -18,6 +18,7 @@ from hydroarm.envs.common import (
     _RENDER_MODES,
     DIVERGED,
     REWARD_TERMS,
+    EnvState,
     RenderState,
     _check_render,
     _metrics,
@@ -249,7 +250,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         self, task: str, native: _native.VecEnv, render_mode: str | None, render_size: int
     ) -> None:
         self._task = task
-        self._native = native
+        self._attach(native)
         config = self.config
         self.render_mode = render_mode
         self.render_size = int(render_size)
@@ -311,28 +312,28 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         self._native_seeded = True
         if self.render_mode == "human":
             self.render()
-        return self._native.obs[0].copy(), {}
+        return self._outputs.obs[0].copy(), {}
 
     def step(
         self, action: NDArray[Any]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Advances ``frame_skip`` control ticks with ``action`` held."""
-        native = self._native
+        native, out = self._native, self._outputs
         native.step(check_actions(action, (2,)).reshape(1, 2))
-        terminated = bool(native.terminated[0])
-        truncated = bool(native.truncated[0])
-        terms = native.reward_terms[0]
+        terminated = bool(out.terminated[0])
+        truncated = bool(out.truncated[0])
+        terms = out.reward_terms[0]
         info: dict[str, Any] = {
             REWARD_TERMS[0]: float(terms[0]),
             REWARD_TERMS[1]: float(terms[1]),
             REWARD_TERMS[2]: float(terms[2]),
-            "diverged": DIVERGED[int(native.diverged[0])],
+            "diverged": DIVERGED[int(out.diverged[0])],
         }
         if terminated or truncated:
             info["episode_metrics"] = _metrics(native.episode_metrics(0))
         if self.render_mode == "human":
             self.render()
-        return native.obs[0].copy(), float(native.rewards[0]), terminated, truncated, info
+        return out.obs[0].copy(), float(out.rewards[0]), terminated, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override, unused-ignore]
         """The current frame (``"rgb_array"``), or shows it in a window (``"human"``)."""
@@ -342,7 +343,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
                 "or 'human' to gymnasium.make"
             )
             return None
-        frame = render_frame(self._native.render_state[0], self._geometry, self.render_size)
+        frame = render_frame(self._outputs.render_state[0], self._geometry, self.render_size)
         if self.render_mode == "rgb_array":
             return frame
         if self._viewer is None:
@@ -362,10 +363,37 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
 
     # -- pickling ------------------------------------------------------------
 
+    # -- state snapshots ------------------------------------------------------
+
+    def get_state(self) -> EnvState:
+        """A snapshot of the environment: everything its future depends on
+        (see :class:`EnvState`). :meth:`set_state` continues from it bit for
+        bit, in this environment or another of the same configuration."""
+        out = self._outputs
+        ended = bool(out.terminated[0] or out.truncated[0])
+        return EnvState(self._native.get_state(0), reset_pending=ended)
+
+    def set_state(self, state: EnvState) -> NDArray[np.float32]:
+        """Puts the environment in ``state`` (from :meth:`get_state`) and returns
+        its observation there.
+
+        Raises:
+            StateError: ``state`` belongs to another configuration or is not a
+                snapshot; the environment is left as it was.
+        """
+        if not isinstance(state, EnvState):
+            raise TypeError(f"state must be an EnvState from get_state(), got {state!r}")
+        self._native.set_state(0, state.native)
+        self._native_seeded = True
+        obs: NDArray[np.float32] = self._outputs.obs[0].copy()
+        return obs
+
     def __getstate__(self) -> dict[str, Any]:
         return {
             "task": self._task,
             "config": self._native.config,
+            "native_state": self._native.get_state(0),
+            "native_seeded": self._native_seeded,
             "render_mode": self.render_mode,
             "render_size": self.render_size,
             "np_random": self._np_random,
@@ -376,6 +404,8 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     def __setstate__(self, state: dict[str, Any]) -> None:
         native = _native.VecEnv(1, state["config"], state["task"])
         self._setup(state["task"], native, state["render_mode"], state["render_size"])
+        native.set_state(0, state["native_state"])
+        self._native_seeded = state["native_seeded"]
         self._np_random = state["np_random"]
         self._np_random_seed = state["np_random_seed"]
         self.spec = state["spec"]

@@ -21,6 +21,7 @@ from hydroarm.envs.common import (
     _RENDER_MODES,
     METRIC_NAMES,
     REWARD_TERMS,
+    EnvState,
     RenderState,
     _check_render,
     _metrics,
@@ -160,7 +161,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
                 "set `duration` to change its length"
             )
         self._task = task
-        self._native = native
+        self._attach(native)
         parsed = self.config
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
@@ -274,7 +275,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         self._autoreset &= ~mask
         if self.render_mode == "human":
             self.render()
-        return self._native.obs.copy(), {}
+        return self._outputs.obs.copy(), {}
 
     def step(
         self, actions: NDArray[Any]
@@ -286,10 +287,10 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         dict[str, Any],
     ]:
         """Steps every environment; see the class docstring for autoreset and infos."""
-        native = self._native
+        native, out = self._native, self._outputs
         native.step(check_actions(actions, (self.num_envs, 2)))
-        terminated = native.terminated.copy()
-        truncated = native.truncated.copy()
+        terminated = out.terminated.copy()
+        truncated = out.truncated.copy()
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             stepped = ~self._autoreset
@@ -301,7 +302,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             infos = self._step_info(stepped & ~ended)
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(ended):
-                final_obs[i] = native.final_obs[i].copy()
+                final_obs[i] = out.final_obs[i].copy()
             final_info = self._step_info(ended)
             final_info["episode_metrics"] = self._episode_metrics(ended)
             final_info["_episode_metrics"] = ended.copy()
@@ -314,15 +315,15 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
                 infos["_episode_metrics"] = ended.copy()
         if self.render_mode == "human":
             self.render()
-        return native.obs.copy(), native.rewards.copy(), terminated, truncated, infos
+        return out.obs.copy(), out.rewards.copy(), terminated, truncated, infos
 
     def _step_info(self, mask: NDArray[np.bool_]) -> dict[str, Any]:
-        terms = self._native.reward_terms
+        terms = self._outputs.reward_terms
         info: dict[str, Any] = {}
         for k, name in enumerate(REWARD_TERMS):
             info[name] = terms[:, k].copy()
             info[f"_{name}"] = mask.copy()
-        info["diverged"] = _DIVERGED_ARRAY[self._native.diverged]
+        info["diverged"] = _DIVERGED_ARRAY[self._outputs.diverged]
         info["_diverged"] = mask.copy()
         return info
 
@@ -337,11 +338,36 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             out[name], out[f"_{name}"] = arrays[name], ended.copy()
         return out
 
+    def get_state(self, index: int) -> EnvState:
+        """A snapshot of environment ``index``: everything its future depends on
+        (see :class:`EnvState`). :meth:`set_state` continues from it bit for bit,
+        here or in another environment of the same configuration."""
+        return EnvState(self._native.get_state(index), bool(self._autoreset[index]))
+
+    def set_state(self, index: int, state: EnvState) -> NDArray[np.float32]:
+        """Puts environment ``index`` in ``state`` (from :meth:`get_state` of this
+        class or of :class:`~hydroarm.envs.TrackingEnv`) and returns its
+        observation there. The other environments are untouched.
+
+        Raises:
+            StateError: ``state`` belongs to another configuration or is not a
+                snapshot; the environment is left as it was.
+        """
+        if not isinstance(state, EnvState):
+            raise TypeError(f"state must be an EnvState from get_state(), got {state!r}")
+        self._native.set_state(index, state.native)
+        self._seeded[index] = True
+        self._autoreset[index] = (
+            state.reset_pending and self.autoreset_mode == AutoresetMode.NEXT_STEP
+        )
+        obs: NDArray[np.float32] = self._outputs.obs[index].copy()
+        return obs
+
     def render_frames(self, indices: Sequence[int] | None = None) -> tuple[NDArray[np.uint8], ...]:
         """One ``H × W × 3`` uint8 frame per environment of ``indices`` (all by default),
         whatever the render mode."""
         chosen = range(self.num_envs) if indices is None else indices
-        states = self._native.render_state
+        states = self._outputs.render_state
         return tuple(render_frame(states[i], self._geometry, self.render_size) for i in chosen)
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]

@@ -1,0 +1,146 @@
+//! The per-environment state of a batch, one array per part, and its
+//! splitting across threads at block boundaries.
+
+use hydroarm_plant::Plant;
+use hydroarm_scenario::{stream_rng, Scenario, ScenarioRng};
+use serde::{Deserialize, Serialize};
+
+use super::{Outputs, Phase, Shared};
+use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::tick::{Lane, BLOCK};
+
+/// Declares [`Batch`], [`Slots`], their splitting and the [`Parts`] of a
+/// snapshot from one list of
+/// `name: type = |index, plant, scenario| initial value` per environment.
+macro_rules! per_environment {
+    ($($(#[$doc:meta])* $name:ident : $ty:ty = $init:expr;)*) => {
+        /// Per-environment state, one array per part.
+        #[derive(Debug)]
+        pub(super) struct Batch {
+            $($(#[$doc])* pub(super) $name: Vec<$ty>,)*
+        }
+
+        /// Every part of one environment: what its future depends on.
+        #[derive(Debug, Clone, Serialize, Deserialize)]
+        pub(super) struct Parts {
+            $($name: $ty,)*
+        }
+
+        impl Batch {
+            /// A copy of environment `i`'s parts.
+            pub(super) fn parts(&self, i: usize) -> Parts {
+                Parts { $($name: self.$name[i].clone(),)* }
+            }
+
+            /// Replaces environment `i`'s parts.
+            pub(super) fn set_parts(&mut self, i: usize, parts: Parts) {
+                $(self.$name[i] = parts.$name;)*
+            }
+
+            /// `num_envs` environments at their initial values.
+            pub(super) fn new(num_envs: usize, plant: Plant, scenario: &Scenario) -> Self {
+                Self { $($name: (0..num_envs).map(|i| ($init)(i, &plant, scenario)).collect(),)* }
+            }
+
+            /// Views of every part and every output buffer, for a step or a reset.
+            pub(super) fn slots<'a>(
+                &'a mut self,
+                out: Outputs<'a>,
+                commands: &'a [Option<[f64; 2]>],
+                seeds: &'a [Option<u64>],
+            ) -> Slots<'a> {
+                Slots { $($name: &mut self.$name,)* out, commands, seeds, offset: 0 }
+            }
+        }
+
+        /// Mutable views of the same environments in every part of the batch
+        /// and every output buffer.
+        pub(super) struct Slots<'a> {
+            $($(#[$doc])* pub(super) $name: &'a mut [$ty],)*
+            /// The output buffers of these environments.
+            pub(super) out: Outputs<'a>,
+            /// The action of a step, per environment.
+            pub(super) commands: &'a [Option<[f64; 2]>],
+            /// The seed of a reset, per environment.
+            pub(super) seeds: &'a [Option<u64>],
+            /// Index in the batch of the first environment here.
+            pub(super) offset: usize,
+        }
+
+        impl<'a> Slots<'a> {
+            /// Splits every array after the first `mid` environments.
+            fn split_at(self, mid: usize, obs_dim: usize) -> (Slots<'a>, Slots<'a>) {
+                $(let $name = self.$name.split_at_mut(mid);)*
+                let out = self.out.split_at(mid, obs_dim);
+                let commands = self.commands.split_at(mid);
+                let seeds = self.seeds.split_at(mid);
+                (
+                    Slots {
+                        $($name: $name.0,)*
+                        out: out.0,
+                        commands: commands.0,
+                        seeds: seeds.0,
+                        offset: self.offset,
+                    },
+                    Slots {
+                        $($name: $name.1,)*
+                        out: out.1,
+                        commands: commands.1,
+                        seeds: seeds.1,
+                        offset: self.offset + mid,
+                    },
+                )
+            }
+        }
+    };
+}
+
+per_environment! {
+    /// Closed-loop state: true plant, observer, tick, pending measurement.
+    lanes: Lane = |_i: usize, _: &Plant, _: &Scenario| Lane::default();
+    /// The true plant of the episode (randomised at reset).
+    plants: Plant = |_i: usize, p: &Plant, _: &Scenario| *p;
+    /// The episode's reference and disturbance, with their cursors.
+    scenarios: Scenario = |_i: usize, _: &Plant, s: &Scenario| s.clone();
+    /// The environment's random stream.
+    rngs: ScenarioRng = |i: usize, _: &Plant, _: &Scenario| stream_rng(0, i as u64);
+    /// The running episode's metric sums.
+    metrics: MetricsAccumulator = |_i: usize, _: &Plant, _: &Scenario| MetricsAccumulator::default();
+    /// The last finished episode's metrics.
+    finished: Metrics = |_i: usize, _: &Plant, _: &Scenario| Metrics::default();
+    /// Agent steps in the episode.
+    steps: u64 = |_i: usize, _: &Plant, _: &Scenario| 0;
+    /// The previous agent action (clipped).
+    prev_action: [f64; 2] = |_i: usize, _: &Plant, _: &Scenario| [0.0; 2];
+    /// The torque applied at the last tick.
+    last_tau: [f64; 2] = |_i: usize, _: &Plant, _: &Scenario| [0.0; 2];
+    /// Where the environment is in its episode.
+    phase: Phase = |_i: usize, _: &Plant, _: &Scenario| Phase::New;
+}
+
+impl Slots<'_> {
+    /// Number of environments.
+    pub(super) fn len(&self) -> usize {
+        self.lanes.len()
+    }
+}
+
+/// Runs `f` on halves of `slots` in parallel until they are at most `grain`
+/// environments; every split falls on a block boundary.
+pub(super) fn run_split(
+    shared: &Shared,
+    mut slots: Slots<'_>,
+    grain: usize,
+    f: &(impl Fn(&Shared, &mut Slots<'_>) + Sync),
+) {
+    let n = slots.len();
+    if n <= grain {
+        return f(shared, &mut slots);
+    }
+    let mid = (n / 2).div_ceil(BLOCK) * BLOCK;
+    let (left, right) = slots.split_at(mid, shared.obs_dim);
+    rayon::join(
+        || run_split(shared, left, grain, f),
+        || run_split(shared, right, grain, f),
+    );
+}

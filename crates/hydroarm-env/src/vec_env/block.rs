@@ -1,0 +1,228 @@
+//! One agent step of a block of environments: `frame_skip` control ticks
+//! in vector registers, compiled once per instruction set and dispatched at
+//! run time.
+
+use hydroarm_plant::{Lanes, Mask, Model, Pair};
+use hydroarm_scenario::{Scenario, ScenarioRng};
+
+use super::batch::Slots;
+use super::finish::{finish_step, Divergence, StepTotals};
+use super::reset::reset_one;
+use super::{Phase, Shared};
+use crate::config::{Control, InstructionSet};
+use crate::metrics::{MetricsAccumulator, MetricsLanes};
+use crate::tick::{tick, Block, Drive, DriveMode};
+
+/// Environments at the end of a batch up to which single lanes are stepped
+/// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
+pub(super) const NARROW_MAX: usize = 2;
+
+/// [`StepTotals`] of a block of `W` lanes.
+#[derive(Debug, Clone, Copy)]
+struct BlockTotals<const W: usize> {
+    abs_e: Pair<W>,
+    tau_sq: Pair<W>,
+    last_tau: Pair<W>,
+    ticks: [u32; W],
+    divergence: [Divergence; W],
+}
+
+impl<const W: usize> Default for BlockTotals<W> {
+    fn default() -> Self {
+        Self {
+            abs_e: [Lanes::splat(0.0); 2],
+            tau_sq: [Lanes::splat(0.0); 2],
+            last_tau: [Lanes::splat(0.0); 2],
+            ticks: [0; W],
+            divergence: [Divergence::None; W],
+        }
+    }
+}
+
+impl<const W: usize> BlockTotals<W> {
+    fn lane(&self, l: usize) -> StepTotals {
+        let v = |p: &Pair<W>| [p[0].0[l], p[1].0[l]];
+        StepTotals {
+            abs_e: v(&self.abs_e),
+            tau_sq: v(&self.tau_sq),
+            ticks: self.ticks[l],
+            last_tau: v(&self.last_tau),
+            divergence: self.divergence[l],
+        }
+    }
+}
+
+/// One agent step of environments `start .. start + n` (`n ≤ W`) of `s`:
+/// `frame_skip` control ticks of a block of `W` lanes with each action held.
+/// Environments whose episode ended only reset (NEXT_STEP autoreset).
+pub(super) fn step_block<const W: usize>(
+    shared: &Shared,
+    s: &mut Slots<'_>,
+    start: usize,
+    n: usize,
+) {
+    let config = &shared.config;
+    let scale = match config.control {
+        Control::Direct => shared.phi,
+        Control::Residual => config.residual_scale,
+    };
+    let mut alive = Mask::<W>::splat(false);
+    let mut torque = [Lanes::<W>::splat(0.0); 2];
+    for l in 0..n {
+        let i = start + l;
+        s.out.has_final[i] = false;
+        if s.phase[i] == Phase::Ended {
+            reset_one(shared, s, i);
+            continue;
+        }
+        let a = s.commands[i].expect("every environment has an action");
+        for j in 0..2 {
+            torque[j].0[l] = a[j] * scale;
+        }
+        alive.0[l] = true;
+    }
+    if !alive.any() {
+        return;
+    }
+    let drive = Drive {
+        mode: match config.control {
+            Control::Direct => DriveMode::Direct,
+            Control::Residual => DriveMode::Residual,
+        },
+        torque,
+    };
+    let range = start..start + n;
+    let mut block = Block::<W>::gather(&s.lanes[range.clone()]);
+    let model = Model::<W>::gather(&s.plants[range.clone()]);
+    let mut run = BlockRun {
+        scenarios: &mut s.scenarios[range.clone()],
+        rngs: &mut s.rngs[range.clone()],
+        metrics: &mut s.metrics[range],
+        alive,
+        block: &mut block,
+        totals: BlockTotals::default(),
+    };
+    Frames {
+        shared,
+        model: &model,
+        drive: &drive,
+    }
+    .run(&mut run);
+    let totals = run.totals;
+    for l in 0..n {
+        if alive.0[l] {
+            s.lanes[start + l] = block.lane(l);
+            finish_step(shared, s, start + l, &totals.lane(l));
+        }
+    }
+}
+
+/// What the ticks of a block's agent step read and write.
+struct BlockRun<'a, const W: usize> {
+    scenarios: &'a mut [Scenario],
+    rngs: &'a mut [ScenarioRng],
+    metrics: &'a mut [MetricsAccumulator],
+    /// Lanes still in their episode.
+    alive: Mask<W>,
+    block: &'a mut Block<W>,
+    totals: BlockTotals<W>,
+}
+
+/// The ticks of one agent step of a block: the hot loop, compiled once per
+/// instruction set.
+struct Frames<'a, const W: usize> {
+    shared: &'a Shared,
+    model: &'a Model<W>,
+    drive: &'a Drive<W>,
+}
+
+/// Copies of [`Frames::run_generic`] compiled for more instructions than the
+/// build target's baseline; callers check the CPU first.
+macro_rules! compiled_for {
+    ($($name:ident = $features:literal),* $(,)?) => {$(
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        fn $name(&self, run: &mut BlockRun<'_, W>) {
+            self.run_generic(run)
+        }
+    )*};
+}
+
+impl<const W: usize> Frames<'_, W> {
+    /// Runs the ticks with the fastest instruction set allowed.
+    fn run(&self, run: &mut BlockRun<'_, W>) {
+        if W == 1 {
+            // A single lane is scalar code: wider registers do not help it.
+            return self.run_generic(run);
+        }
+        match self.shared.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `InstructionSet::resolve` checked that the CPU has these features.
+            InstructionSet::Avx512 => unsafe { self.run_avx512(run) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            InstructionSet::Avx2 => unsafe { self.run_avx2(run) },
+            _ => self.run_generic(run),
+        }
+    }
+
+    compiled_for!(
+        run_avx512 = "avx512f,avx512dq,avx512vl,avx2,fma",
+        run_avx2 = "avx2,fma",
+    );
+
+    #[inline(always)]
+    fn run_generic(&self, run: &mut BlockRun<'_, W>) {
+        let BlockRun {
+            scenarios,
+            rngs,
+            metrics,
+            alive,
+            block,
+            totals,
+        } = run;
+        let mut alive = *alive;
+        let shared = self.shared;
+        let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
+        let max_error = Lanes::splat(shared.config.max_error);
+        let mut acc = MetricsLanes::<W>::gather(metrics);
+        for _ in 0..shared.config.frame_skip {
+            if !alive.any() {
+                break;
+            }
+            let record = tick(
+                &shared.settings,
+                &shared.baseline,
+                self.model,
+                scenarios,
+                rngs,
+                self.drive,
+                alive,
+                block,
+            );
+            let sample = record.samples();
+            acc.add(&sample, dt, alive);
+            for j in 0..2 {
+                let t = totals.abs_e[j] + sample.tracking[j].abs();
+                totals.abs_e[j] = alive.select(t, totals.abs_e[j]);
+                let u = sample.tau[j] / phi;
+                totals.tau_sq[j] = alive.select(totals.tau_sq[j] + u * u, totals.tau_sq[j]);
+                totals.last_tau[j] = alive.select(sample.tau[j], totals.last_tau[j]);
+            }
+            let non_finite = alive & !record.finite;
+            let too_far =
+                sample.tracking[0].abs().gt(max_error) | sample.tracking[1].abs().gt(max_error);
+            let too_far = alive & record.finite & too_far;
+            for l in 0..W {
+                totals.ticks[l] += u32::from(alive.0[l]);
+                if non_finite.0[l] {
+                    totals.divergence[l] = Divergence::NonFinite;
+                } else if too_far.0[l] {
+                    totals.divergence[l] = Divergence::MaxError;
+                }
+            }
+            alive = alive & !(non_finite | too_far);
+        }
+        acc.scatter(metrics);
+    }
+}

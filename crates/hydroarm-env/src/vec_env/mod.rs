@@ -1,0 +1,403 @@
+//! A batch of N environments stepped together.
+//!
+//! The batch is stored as structure of arrays across environments: one
+//! array per part of the per-environment state (closed-loop lanes, true
+//! plants, scenarios, random streams, metric accumulators, …) and one flat
+//! output buffer per quantity. One kernel ([`crate::tick::tick`]) steps every
+//! environment whatever N is, in blocks of [`BLOCK`] environments whose
+//! loops run lane by lane in vector registers for an agent step
+//! (`frame_skip` ticks); the last block of a batch is padded. The kernel is
+//! compiled for AVX-512, AVX2 and baseline x86-64 (or the target's own
+//! instructions), and the fastest the CPU supports is chosen at run time.
+//! Every lane goes through the same IEEE operations on every path, so a
+//! single environment is a batch of one and results do not depend on the
+//! batch size, the thread count or the instruction set: environments never
+//! share a random stream, and each is stepped by the same code.
+//!
+//! The batch is split across threads (rayon) by splitting every array at the
+//! same block boundaries.
+//!
+//! - [`buffers`]: the output buffers, declared once;
+//! - [`batch`]: the per-environment state, declared once, and its splitting;
+//! - [`reset`]: a new episode, its randomisation and first observation;
+//! - [`block`]: the block loop of an agent step and its instruction-set dispatch;
+//! - [`finish`]: reward, termination and autoreset after the ticks;
+//! - [`observation`]: the observation and the render state.
+
+mod batch;
+mod block;
+mod buffers;
+mod finish;
+mod observation;
+mod reset;
+
+use std::sync::Arc;
+
+use hydroarm_control::{Baseline, BaselineConfig};
+use hydroarm_plant::{Plant, PlantParams, State};
+use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
+use serde::{Deserialize, Serialize};
+
+pub use buffers::{Buffers, Outputs, RENDER_WIDTH, REWARD_TERMS};
+pub use finish::Divergence;
+pub use observation::{OBSERVATION_FEATURES, PRIVILEGED_FEATURES};
+
+use crate::config::{Autoreset, EnvConfig, InstructionSet};
+use crate::error::{EnvError, Result};
+use crate::metrics::Metrics;
+use crate::tick::{LoopSettings, BLOCK};
+use batch::{run_split, Batch, Parts, Slots};
+use block::{step_block, NARROW_MAX};
+use reset::{fresh_outputs, reset_one};
+
+/// What every environment of the batch shares.
+#[derive(Debug)]
+pub(super) struct Shared {
+    pub(super) config: EnvConfig,
+    pub(super) scenario: ScenarioConfig,
+    pub(super) baseline: Baseline,
+    pub(super) settings: LoopSettings,
+    pub(super) episode_steps: u64,
+    pub(super) obs_dim: usize,
+    pub(super) phi: f64,
+    pub(super) isa: InstructionSet,
+}
+
+/// The episode phase of one environment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub(super) enum Phase {
+    /// Never reset.
+    #[default]
+    New,
+    /// In an episode.
+    Running,
+    /// Its episode ended; it resets on the next step (NEXT_STEP) or waits for `reset` (DISABLED).
+    Ended,
+}
+
+/// The complete state of one environment, from [`VecEnv::snapshot`]:
+/// plant, observer, pending measurement, scenario with its cursors and
+/// random streams, step counters, metric sums and episode phase.
+/// [`VecEnv::restore`] continues from it bit for bit.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EnvSnapshot {
+    magic: [u8; 4],
+    format: u32,
+    /// The configuration it belongs to, as JSON, without the fields that do
+    /// not change results (threads, instruction set, autoreset mode).
+    config: String,
+    parts: Parts,
+}
+
+/// The first bytes of a serialised [`EnvSnapshot`].
+const SNAPSHOT_MAGIC: [u8; 4] = *b"HYAS";
+/// The layout version of [`EnvSnapshot`]; restoring another is an error.
+const SNAPSHOT_FORMAT: u32 = 1;
+
+impl EnvSnapshot {
+    /// The snapshot as bytes (postcard), for pickling and files.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_stdvec(self).expect("snapshots serialise")
+    }
+
+    /// A snapshot from [`EnvSnapshot::to_bytes`].
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let snapshot: Self = postcard::from_bytes(bytes)
+            .map_err(|e| EnvError::Snapshot(format!("not a hydroarm environment state ({e})")))?;
+        if snapshot.magic != SNAPSHOT_MAGIC {
+            return Err(EnvError::Snapshot(
+                "not a hydroarm environment state (wrong header)".to_owned(),
+            ));
+        }
+        if snapshot.format != SNAPSHOT_FORMAT {
+            return Err(EnvError::Snapshot(format!(
+                "state format {} is not this version's {SNAPSHOT_FORMAT}",
+                snapshot.format
+            )));
+        }
+        Ok(snapshot)
+    }
+}
+
+/// `config` as JSON without the fields that do not change results.
+fn result_config(config: &EnvConfig) -> String {
+    let mut config = config.clone();
+    config.num_threads = 1;
+    config.instruction_set = InstructionSet::Auto;
+    config.autoreset = Autoreset::NextStep;
+    serde_json::to_string(&config).expect("configs serialise")
+}
+
+/// N environments of one configuration, stepped together.
+#[derive(Debug)]
+pub struct VecEnv {
+    shared: Shared,
+    batch: Batch,
+    pool: Option<rayon::ThreadPool>,
+    commands: Vec<Option<[f64; 2]>>,
+    seeds: Vec<Option<u64>>,
+}
+
+impl VecEnv {
+    /// Builds `num_envs` environments; invalid configuration is rejected here.
+    /// Call [`VecEnv::reset`] before the first step.
+    pub fn new(config: EnvConfig, num_envs: usize) -> Result<Self> {
+        if num_envs == 0 {
+            return Err(crate::error::invalid("num_envs", 0, "must be at least 1"));
+        }
+        config.validate()?;
+        let baseline = Baseline::new(config.baseline_config()?)?;
+        let obs_dim = 2
+            * (OBSERVATION_FEATURES.len()
+                + if config.observation.privileged {
+                    PRIVILEGED_FEATURES.len()
+                } else {
+                    0
+                });
+        let scenario = config.scenario();
+        let plant = Plant::new(config.plant)?;
+        let mut rng = stream_rng(0, 0);
+        let placeholder = Scenario::new(&scenario, config.duration, &mut rng)?;
+        let settings = LoopSettings::new(
+            config.dt_ctrl,
+            config.n_sub,
+            config.sensor_noise,
+            config.continuous_disturbance,
+            &placeholder.disturbance,
+        )?;
+        let pool = match config.num_threads {
+            0 | 1 => None,
+            n => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .map_err(|source| EnvError::ThreadPool {
+                        threads: n,
+                        source: Arc::new(source),
+                    })?,
+            ),
+        };
+        let shared = Shared {
+            settings,
+            episode_steps: config.episode_steps(),
+            phi: config.limiter.phi_max,
+            obs_dim,
+            isa: config.instruction_set.resolve()?,
+            scenario,
+            baseline,
+            config,
+        };
+        let n = num_envs;
+        Ok(Self {
+            batch: Batch::new(n, plant, &placeholder),
+            shared,
+            pool,
+            commands: vec![None; n],
+            seeds: vec![None; n],
+        })
+    }
+
+    /// Number of environments.
+    pub fn num_envs(&self) -> usize {
+        self.batch.lanes.len()
+    }
+
+    /// Length of one observation.
+    pub fn obs_dim(&self) -> usize {
+        self.shared.obs_dim
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.shared.config
+    }
+
+    /// The instruction set the kernel runs on (`Auto` resolved).
+    pub fn instruction_set(&self) -> InstructionSet {
+        self.shared.isa
+    }
+
+    /// The baseline's configuration.
+    pub fn baseline_config(&self) -> &BaselineConfig {
+        self.shared.baseline.config()
+    }
+
+    /// Agent steps per episode.
+    pub fn episode_steps(&self) -> u64 {
+        self.shared.episode_steps
+    }
+
+    /// The metrics of environment `i`'s last finished episode.
+    pub fn episode_metrics(&self, i: usize) -> Metrics {
+        self.batch.finished[i]
+    }
+
+    /// The true plant parameters of environment `i`'s current episode.
+    pub fn plant_params(&self, i: usize) -> PlantParams {
+        *self.batch.plants[i].params()
+    }
+
+    /// The complete state of environment `i`.
+    pub fn snapshot(&self, i: usize) -> Result<EnvSnapshot> {
+        self.check_index(i)?;
+        Ok(EnvSnapshot {
+            magic: SNAPSHOT_MAGIC,
+            format: SNAPSHOT_FORMAT,
+            config: result_config(&self.shared.config),
+            parts: self.batch.parts(i),
+        })
+    }
+
+    /// Puts environment `i` in the state of `snapshot` and rewrites its
+    /// outputs: its observation of that state, zero reward and flags. The
+    /// snapshot must come from an environment of the same configuration
+    /// (the thread count, instruction set and autoreset mode may differ).
+    pub fn restore(&mut self, i: usize, snapshot: &EnvSnapshot, out: Outputs<'_>) -> Result<()> {
+        self.check_index(i)?;
+        out.check(self.num_envs(), self.shared.obs_dim)?;
+        if snapshot.config != result_config(&self.shared.config) {
+            return Err(EnvError::Snapshot(
+                "the state belongs to an environment of another configuration".to_owned(),
+            ));
+        }
+        self.batch.set_parts(i, snapshot.parts.clone());
+        let mut slots = self.batch.slots(out, &self.commands, &self.seeds);
+        fresh_outputs(&self.shared, &mut slots, i);
+        Ok(())
+    }
+
+    fn check_index(&self, i: usize) -> Result<()> {
+        let n = self.num_envs();
+        if i < n {
+            Ok(())
+        } else {
+            Err(EnvError::IndexOutOfRange { index: i, len: n })
+        }
+    }
+
+    /// The current true state of environment `i`.
+    pub fn state(&self, i: usize) -> State {
+        self.batch.lanes[i].state
+    }
+
+    /// Resets the environments selected by `mask` (all if `None`). With
+    /// `seed`, environment `i` gets the stream of seed `seed + i` (Gymnasium's
+    /// convention, so environment `i` of a batch matches a single environment
+    /// reset with `seed + i`); `seeds` gives each environment its own seed.
+    /// Without either, each continues its own stream.
+    pub fn reset(
+        &mut self,
+        seed: Option<u64>,
+        seeds: Option<&[u64]>,
+        mask: Option<&[bool]>,
+        out: Outputs<'_>,
+    ) -> Result<()> {
+        let n = self.num_envs();
+        for (what, len) in [
+            ("seeds", seeds.map(<[u64]>::len)),
+            ("mask", mask.map(<[bool]>::len)),
+        ] {
+            if let Some(got) = len.filter(|&got| got != n) {
+                return Err(EnvError::WrongLength {
+                    what,
+                    got,
+                    expected: n,
+                });
+            }
+        }
+        for i in 0..n {
+            let selected = mask.is_none_or(|m| m[i]);
+            self.commands[i] = None;
+            self.seeds[i] = match (selected, seeds, seed) {
+                (false, _, _) => None,
+                (true, Some(s), _) => Some(s[i]),
+                (true, None, Some(s)) => Some(s.wrapping_add(i as u64)),
+                (true, None, None) => None,
+            };
+            if selected && self.seeds[i].is_none() && self.batch.phase[i] == Phase::New {
+                // First reset without a seed: a fixed default stream per environment.
+                self.seeds[i] = Some(i as u64);
+            }
+        }
+        let selected: Vec<bool> = (0..n).map(|i| mask.is_none_or(|m| m[i])).collect();
+        self.run(out, |shared, slots| {
+            for i in 0..slots.len() {
+                if selected[slots.offset + i] {
+                    reset_one(shared, slots, i);
+                }
+            }
+        })
+    }
+
+    /// Steps every environment with `actions` (`num_envs × 2`, row-major).
+    /// Actions are clipped to `[−1, 1]`. A non-finite action or a wrong
+    /// length is an error that leaves every environment untouched.
+    pub fn step(&mut self, actions: &[f64], out: Outputs<'_>) -> Result<()> {
+        let n = self.num_envs();
+        if actions.len() != 2 * n {
+            return Err(EnvError::WrongLength {
+                what: "actions (2 per environment)",
+                got: actions.len(),
+                expected: 2 * n,
+            });
+        }
+        if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(EnvError::InvalidAction {
+                env: k / 2,
+                joint: k % 2,
+                value: actions[k],
+            });
+        }
+        for i in 0..n {
+            match self.batch.phase[i] {
+                Phase::New => return Err(EnvError::NotReset { env: None }),
+                Phase::Ended if self.shared.config.autoreset == Autoreset::Disabled => {
+                    return Err(EnvError::NotReset { env: Some(i) })
+                }
+                _ => {}
+            }
+            self.commands[i] = Some([
+                actions[2 * i].clamp(-1.0, 1.0),
+                actions[2 * i + 1].clamp(-1.0, 1.0),
+            ]);
+            self.seeds[i] = None;
+        }
+        self.run(out, |shared, slots| {
+            for start in (0..slots.len()).step_by(BLOCK) {
+                let n = BLOCK.min(slots.len() - start);
+                if n > NARROW_MAX {
+                    step_block::<BLOCK>(shared, slots, start, n);
+                } else {
+                    // A nearly empty block costs more than its lanes one at a time.
+                    for i in start..start + n {
+                        step_block::<1>(shared, slots, i, 1);
+                    }
+                }
+            }
+        })
+    }
+
+    /// Runs `f` on every environment, split across the pool's threads.
+    fn run(&mut self, out: Outputs<'_>, f: impl Fn(&Shared, &mut Slots<'_>) + Sync) -> Result<()> {
+        let n = self.num_envs();
+        out.check(n, self.shared.obs_dim)?;
+        let slots = self.batch.slots(out, &self.commands, &self.seeds);
+        let shared = &self.shared;
+        let grain = |threads: usize| n.div_ceil(BLOCK).div_ceil(4 * threads).max(1) * BLOCK;
+        match &self.pool {
+            Some(pool) => {
+                let grain = grain(pool.current_num_threads());
+                pool.install(|| run_split(shared, slots, grain, &f))
+            }
+            // 0: rayon's global pool.
+            None if shared.config.num_threads == 0 => {
+                run_split(shared, slots, grain(rayon::current_num_threads()), &f)
+            }
+            None => {
+                let mut slots = slots;
+                f(shared, &mut slots)
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,210 @@
+"""State snapshots (get_state / set_state, pickle, deepcopy) and the typed
+errors of the boundary: each failure has its own class, configuration errors
+name the dotted path of the field, and a second thread gets a clear error."""
+
+from __future__ import annotations
+
+import copy
+import json
+import pickle
+import threading
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hydroarm
+from hydroarm import (
+    ActionError,
+    BusyError,
+    ConfigError,
+    EnvState,
+    HydroarmError,
+    LengthError,
+    ResetNeeded,
+    StateError,
+    ThreadPoolError,
+)
+from hydroarm.envs import TrackingEnv, TrackingVectorEnv, native_batch
+
+# Randomised plants, sensor noise and the default random scenario (splines,
+# sines + Ornstein–Uhlenbeck + impulses): every part of the state matters.
+VARIED: dict[str, Any] = {
+    "sensor_noise": 1e-4,
+    "randomize": {"cd": [0.8, 1.6], "m2": [1.5, 2.5]},
+    "duration": 0.06,
+    "frame_skip": 10,
+}
+
+
+def actions(k: int, shape: tuple[int, ...] = (2,)) -> np.ndarray:
+    return (0.6 * np.sin(0.37 * k + np.arange(np.prod(shape)))).reshape(shape)
+
+
+def roll(env: Any, start: int, steps: int) -> list[tuple[Any, ...]]:
+    """Steps ``env`` and returns everything each step gave, copied."""
+    out = []
+    for k in range(start, start + steps):
+        obs, reward, terminated, truncated, info = env.step(actions(k))
+        if terminated or truncated:
+            obs, _ = env.reset()
+        out.append((obs.copy(), reward, terminated, truncated, info["tracking_error"]))
+    return out
+
+
+def assert_same(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x[0], y[0]) and x[1:] == y[1:]
+
+
+def test_a_restored_state_continues_bit_for_bit_across_episode_ends() -> None:
+    env = TrackingEnv(control="residual", **VARIED)
+    env.reset(seed=5)
+    roll(env, 0, 25)
+    state = env.get_state()
+    obs_at_snapshot = env.unwrapped.outputs.obs[0].copy()
+    # 60 steps after the snapshot cross the 60-step episode's end and a reset.
+    assert env.episode_steps == 60
+    expected = roll(env, 25, 60)
+    restored_obs = env.set_state(state)
+    assert np.array_equal(restored_obs, obs_at_snapshot)
+    assert_same(roll(env, 25, 60), expected)
+    # Into another environment of the same configuration, another seed.
+    other = TrackingEnv(control="residual", **VARIED)
+    other.reset(seed=999)
+    other.set_state(state)
+    assert_same(roll(other, 25, 60), expected)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_pickled_and_deep_copied_environments_keep_their_episode(how: str) -> None:
+    env = TrackingEnv(control="residual", **VARIED)
+    env.reset(seed=8)
+    roll(env, 0, 17)
+    twin = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    assert np.array_equal(twin.state, env.state)
+    assert_same(roll(twin, 17, 50), roll(env, 17, 50))
+    assert isinstance(pickle.loads(pickle.dumps(env.get_state())), EnvState)
+
+
+def test_vector_snapshots_move_between_batches_and_touch_no_other_environment() -> None:
+    vec = TrackingVectorEnv(5, control="residual", num_threads=2, **VARIED)
+    vec.reset(seed=3)
+    for k in range(12):
+        vec.step(actions(k, (5, 2)))
+    state = vec.get_state(2)
+    state_at_snapshot = vec.state_of(2)
+    single = TrackingEnv(control="residual", **VARIED)
+    single.reset(seed=0)
+    single.set_state(state)
+    expected = []
+    for k in range(12, 40):
+        obs, *_ = vec.step(actions(k, (5, 2)))
+        expected.append(obs[2].copy())
+    got = []
+    for k in range(12, 40):
+        obs, *_ = single.step(actions(k, (5, 2))[2])
+        got.append(obs)
+    assert np.array_equal(np.array(got), np.array(expected))
+
+    before = [vec.state_of(i) for i in range(5)]
+    obs = vec.set_state(0, state)
+    assert np.array_equal(vec.state_of(0), state_at_snapshot)
+    assert np.array_equal(obs, vec.outputs.obs[0])
+    for i in range(1, 5):
+        assert np.array_equal(vec.state_of(i), before[i])
+
+
+def test_snapshots_of_another_configuration_or_not_snapshots_are_refused() -> None:
+    env = TrackingEnv(**VARIED)
+    env.reset(seed=1)
+    state = env.get_state()
+    other = TrackingEnv(**{**VARIED, "sensor_noise": 2e-4})
+    other.reset(seed=1)
+    before = other.state
+    with pytest.raises(StateError, match="another configuration"):
+        other.set_state(state)
+    assert np.array_equal(other.state, before)
+    with pytest.raises(StateError, match="not a hydroarm environment state"):
+        env.set_state(EnvState(b"\x00" * 40))
+    with pytest.raises(TypeError, match="EnvState"):
+        env.set_state(state.native)  # type: ignore[arg-type]
+    assert issubclass(StateError, ValueError) and issubclass(StateError, HydroarmError)
+
+
+def test_each_failure_has_its_own_class() -> None:
+    env = TrackingEnv(duration=0.05)
+    with pytest.raises(ResetNeeded, match=r"reset\(\) before step\(\)"):
+        env.step(np.zeros(2))
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match="finite"):
+        env.step(np.array([0.0, np.nan]))
+    with pytest.raises(ActionError, match="shape"):
+        env.step(np.zeros(3))
+    batch = native_batch(3)
+    with pytest.raises(LengthError, match="seeds has 2 entries, expected 3"):
+        batch.reset(seeds=[1, 2])
+    with pytest.raises(LengthError, match="mask has 4 entries"):
+        batch.reset(mask=[True] * 4)
+    with pytest.raises(IndexError, match="out of range"):
+        batch.get_state(3)
+    for cls, builtin in [
+        (ActionError, ValueError),
+        (LengthError, ValueError),
+        (ResetNeeded, RuntimeError),
+        (BusyError, RuntimeError),
+        (ThreadPoolError, RuntimeError),
+        (ConfigError, ValueError),
+    ]:
+        assert issubclass(cls, HydroarmError) and issubclass(cls, builtin), cls
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "path"),
+    [
+        ({"reward": {"w_uu": 1.0}}, "reward.w_uu"),
+        ({"reward": {"w_u": "x"}}, "reward.w_u"),
+        ({"observation": {"error_scale": [1]}}, "observation.error_scale"),
+        ({"limiter": {"phi_maxx": 3.0}}, "limiter"),
+    ],
+)
+def test_config_errors_name_the_dotted_path_from_the_native_layer(
+    kwargs: dict[str, Any], path: str
+) -> None:
+    with pytest.raises(ConfigError, match=f"invalid config `{path}"):
+        hydroarm._native.VecEnv(1, json.dumps(kwargs))
+    with pytest.raises(ConfigError, match=f"`{path}"):
+        gym.make("hydroarm/Tracking-v0", **kwargs)
+
+
+def test_a_second_thread_gets_a_busy_error_not_a_borrow_error() -> None:
+    env = TrackingVectorEnv(2048, frame_skip=100, num_threads=1)
+    env.reset(seed=0)
+    zeros = np.zeros((2048, 2))
+    errors: list[BaseException] = []
+    started, done = threading.Event(), threading.Event()
+
+    def stepper() -> None:
+        try:
+            started.set()
+            for _ in range(6):
+                env.native.step(zeros)
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=stepper)
+    thread.start()
+    started.wait()
+    attempts = 0
+    while not done.is_set() and attempts < 100_000:
+        attempts += 1
+        try:
+            env.native.state(0)
+        except BaseException as exc:  # noqa: BLE001 - every kind is recorded
+            errors.append(exc)
+    thread.join()
+    assert errors, "the second thread never met the first"
+    assert all(isinstance(e, BusyError) for e in errors), {type(e) for e in errors}
+    assert "another thread" in str(errors[0])
