@@ -12,12 +12,15 @@ PY := $(VENV)/bin/python
 # agree on the Python and do not rebuild pyo3 for each other.
 export PYO3_PYTHON := $(abspath $(PY))
 
-# The installed dependencies: build-system requires, dependencies and the
-# dev, sb3 and plots extras of pyproject.toml (the one list of them).
+# What `make run` installs: the build-system requires, the dependencies and
+# the plots extra of pyproject.toml (the one list of them); `hydroarm
+# evaluate` needs no more.
+RUN_STAMP := $(VENV)/.run.stamp
+# What `make test` adds to the same venv: the dev, sb3 and ray extras.
 VENV_STAMP := $(VENV)/.deps.stamp
-# The extension module maturin builds into python/hydroarm/.
-EXT_SUFFIX := $(shell python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
-NATIVE := python/hydroarm/_native$(EXT_SUFFIX)
+# The extension module maturin builds into python/hydroarm/: one abi3 module
+# for every CPython >= 3.10 (pyproject.toml's [tool.maturin] features).
+NATIVE := python/hydroarm/_native.abi3.so
 RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml Cargo.lock
 PY_DIRS := $(wildcard python tests agents)
 # agents/ is type-checked once it holds Python files.
@@ -36,31 +39,44 @@ help:
 
 venv: $(VENV_STAMP)
 
-$(VENV_STAMP): pyproject.toml
+# Writes the requirements of the extras $(1) (besides the build-system
+# requires and the dependencies) to $(2) and installs them.
+define install_requirements
 	test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -c 'import tomllib; p = tomllib.load(open("pyproject.toml", "rb")); \
+	$(PY) -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb")); \
 		x = p["project"]["optional-dependencies"]; \
 		print("\n".join(p["build-system"]["requires"] + p["project"]["dependencies"] \
-		+ x["dev"] + x["sb3"] + x["plots"] + x["ray"]))' > $(VENV)/requirements.txt
-	$(PY) -m pip install --disable-pip-version-check -r $(VENV)/requirements.txt
+		+ [r for e in sys.argv[1:] for r in x[e]]))' $(1) > $(2)
+	$(PY) -m pip install --disable-pip-version-check -r $(2)
+endef
+
+$(RUN_STAMP): pyproject.toml
+	$(call install_requirements,plots,$(VENV)/requirements-run.txt)
+	touch $@
+
+$(VENV_STAMP): $(RUN_STAMP)
+	$(call install_requirements,plots dev sb3 ray,$(VENV)/requirements.txt)
 	touch $@
 
 develop: $(NATIVE)
 
 # maturin develop installs the package in editable form (python/ on sys.path)
 # and copies the freshly built module here, so the module's mtime is the stamp.
-$(NATIVE): $(VENV_STAMP) $(RUST_SOURCES) pyproject.toml
+# A module built for one interpreter (an older non-abi3 build) would be
+# imported before the abi3 one, so it goes first.
+$(NATIVE): $(RUN_STAMP) $(RUST_SOURCES) pyproject.toml
+	rm -f python/hydroarm/_native.cpython-*.so
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release
 	touch $@
 
 run: develop
 	$(VENV)/bin/hydroarm evaluate
 
-test: lint
+test: $(VENV_STAMP) lint
 	cargo test --workspace
 	$(VENV)/bin/pytest
 
-lint: develop
+lint: $(VENV_STAMP) develop
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace
@@ -69,7 +85,7 @@ lint: develop
 	$(MAKE) --no-print-directory typecheck
 
 # mypy --strict on the package (and agents/), stubtest keeps _native.pyi honest.
-typecheck: develop
+typecheck: $(VENV_STAMP) develop
 	$(VENV)/bin/mypy --strict python/hydroarm $(AGENTS)
 	$(PY) -m mypy.stubtest hydroarm._native
 
@@ -78,9 +94,9 @@ fmt: $(VENV_STAMP)
 	$(VENV)/bin/ruff check --fix $(PY_DIRS)
 	$(VENV)/bin/ruff format $(PY_DIRS)
 
-bench: develop
+bench: $(VENV_STAMP) develop
 	cargo bench --workspace
 	$(VENV)/bin/hydroarm bench
 
 clean:
-	rm -f $(NATIVE) $(VENV_STAMP)
+	rm -f $(NATIVE) $(RUN_STAMP) $(VENV_STAMP)
