@@ -10,8 +10,9 @@
 //!    the applied `τ_k`;
 //! 3. [`Baseline::observe`]: forward-Euler observer step with `τ_k`.
 
-use hydroarm_plant::fast::sin_cos;
-use hydroarm_plant::{solve_symmetric, Pair, Plant, PlantParams, Sym};
+use hydroarm_numerics::fast::sin_cos;
+use hydroarm_numerics::Pair;
+use hydroarm_plant::{solve_symmetric, Plant, PlantParams, Sym};
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 

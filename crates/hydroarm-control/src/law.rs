@@ -14,8 +14,9 @@
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use hydroarm_plant::fast::{pow, tanh};
-use hydroarm_plant::{Lanes, Pair, Sym};
+use hydroarm_numerics::fast::{pow, tanh};
+use hydroarm_numerics::{Lanes, Pair};
+use hydroarm_plant::Sym;
 
 use crate::error::{check, ControlError, Result};
 use crate::observer::pair;

@@ -3,8 +3,8 @@
 //! the episode started. The smooth start removes the initial torque spike;
 //! the clamp respects the actuator.
 
-use hydroarm_plant::fast::exp;
-use hydroarm_plant::{Lanes, Pair};
+use hydroarm_numerics::fast::exp;
+use hydroarm_numerics::{Lanes, Pair};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 

@@ -3,14 +3,14 @@
 /// Sign with `sgn(0) = 0` (and `sgn(NaN) = NaN`).
 #[inline]
 pub fn sgn(x: f64) -> f64 {
-    hydroarm_plant::fast::scalar::sgn(x)
+    hydroarm_numerics::fast::scalar::sgn(x)
 }
 
 /// `sig^a(x) = |x|^a sgn(x)`; for `a = p/q` with odd `p`, `q` this is the real
 /// odd root convention of `x^(p/q)`.
 #[inline]
 pub fn sig(x: f64, a: f64) -> f64 {
-    hydroarm_plant::fast::scalar::pow(x.abs(), a) * sgn(x)
+    hydroarm_numerics::fast::scalar::pow(x.abs(), a) * sgn(x)
 }
 
 #[cfg(test)]

@@ -19,8 +19,8 @@
 //! gives everything but the input term, and [`ObserverRates::euler_step`]
 //! adds `Mw⁻¹(y) τ` and advances the estimates by forward Euler.
 
-use hydroarm_plant::fast::{pow, sgn};
-use hydroarm_plant::{Lanes, Pair};
+use hydroarm_numerics::fast::{pow, sgn};
+use hydroarm_numerics::{Lanes, Pair};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -99,7 +99,7 @@ impl<const L: usize> ObserverLanes<L> {
 
     /// Whether each lane's estimates are finite.
     #[inline(always)]
-    pub fn is_finite(&self) -> hydroarm_plant::Mask<L> {
+    pub fn is_finite(&self) -> hydroarm_numerics::Mask<L> {
         let mut m = self.xhat1[0].is_finite();
         for p in [&self.xhat1, &self.xhat2, &self.xhat3] {
             m = m & p[0].is_finite() & p[1].is_finite();
@@ -109,7 +109,7 @@ impl<const L: usize> ObserverLanes<L> {
 
     /// Lanes of `a` where `mask` is set, of `b` elsewhere.
     #[inline(always)]
-    pub fn select(mask: hydroarm_plant::Mask<L>, a: &Self, b: &Self) -> Self {
+    pub fn select(mask: hydroarm_numerics::Mask<L>, a: &Self, b: &Self) -> Self {
         let pick = |x: &Pair<L>, y: &Pair<L>| [mask.select(x[0], y[0]), mask.select(x[1], y[1])];
         Self {
             xhat1: pick(&a.xhat1, &b.xhat1),

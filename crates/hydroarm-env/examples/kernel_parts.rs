@@ -7,7 +7,8 @@
 use hydroarm_control::{Baseline, ObserverLanes};
 use hydroarm_env::tick::{tick, Block, Drive, LoopSettings};
 use hydroarm_env::InstructionSet;
-use hydroarm_plant::{Lanes, Mask, Model, Plant, PlantParams, State, StateLanes};
+use hydroarm_numerics::{Lanes, Mask};
+use hydroarm_plant::{Model, Plant, PlantParams, State, StateLanes};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioRng};
 use std::hint::black_box;
 use std::time::Instant;
@@ -72,30 +73,34 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
     }
 }
 
-/// `$part` compiled for the build target's baseline and for each listed
-/// feature set, dispatched by an [`InstructionSet`].
+/// `$part` compiled for the build target's baseline and for each instruction
+/// set of [`hydroarm_numerics::instruction_sets!`], dispatched by an [`InstructionSet`].
 macro_rules! per_instruction_set {
-    ($part:ident) => {{
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-        fn avx512(p: &mut Parts<'_>, n: usize) {
+    ($part:ident) => {
+        hydroarm_numerics::instruction_sets!(dispatch_part, $part)
+    };
+}
+
+/// The dispatching closure of [`per_instruction_set!`].
+macro_rules! dispatch_part {
+    ([$part:ident] $($name:ident => [$($feature:tt),*];)*) => {
+        move |isa: InstructionSet, p: &mut Parts<'_>, n: usize| {
+            match isa {
+                $(InstructionSet::$name => {
+                    hydroarm_numerics::with_features!([$($feature),*]
+                        fn compiled(p: &mut Parts<'_>, n: usize) {
+                            $part(p, n)
+                        }
+                    );
+                    // SAFETY: only called for instruction sets the CPU supports.
+                    #[cfg(target_arch = "x86_64")]
+                    return unsafe { compiled(p, n) };
+                })*
+                _ => {}
+            }
             $part(p, n)
         }
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        fn avx2(p: &mut Parts<'_>, n: usize) {
-            $part(p, n)
-        }
-        move |isa: InstructionSet, p: &mut Parts<'_>, n: usize| match isa {
-            // SAFETY: only called for instruction sets the CPU supports.
-            #[cfg(target_arch = "x86_64")]
-            InstructionSet::Avx512 => unsafe { avx512(p, n) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            InstructionSet::Avx2 => unsafe { avx2(p, n) },
-            _ => $part(p, n),
-        }
-    }};
+    };
 }
 
 fn main() {

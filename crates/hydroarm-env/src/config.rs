@@ -71,27 +71,19 @@ impl InstructionSet {
         }
     }
 
-    /// Whether this CPU can run it.
+    /// Whether this CPU can run it: the features of each instruction set
+    /// are those it is compiled with ([`hydroarm_numerics::instruction_sets!`]).
     pub fn is_supported(self) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::is_x86_feature_detected as has;
-            match self {
-                InstructionSet::Auto | InstructionSet::Baseline => true,
-                InstructionSet::Avx2 => has!("avx2") && has!("fma"),
-                InstructionSet::Avx512 => {
-                    has!("avx512f")
-                        && has!("avx512dq")
-                        && has!("avx512vl")
-                        && has!("avx2")
-                        && has!("fma")
+        let isa = self;
+        macro_rules! supported {
+            ([] $($name:ident => [$($feature:tt),*];)*) => {
+                match isa {
+                    InstructionSet::Auto | InstructionSet::Baseline => true,
+                    $(InstructionSet::$name => hydroarm_numerics::detected!([$($feature),*]),)*
                 }
-            }
+            };
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            matches!(self, InstructionSet::Auto | InstructionSet::Baseline)
-        }
+        hydroarm_numerics::instruction_sets!(supported)
     }
 
     /// The concrete instruction set to run: `Auto` becomes the fastest

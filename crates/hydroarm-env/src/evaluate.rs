@@ -6,7 +6,8 @@
 //! reproduces it bit for bit.
 
 use hydroarm_control::{Baseline, BaselineConfig};
-use hydroarm_plant::{Mask, Plant, PlantParams, State};
+use hydroarm_numerics::Mask;
+use hydroarm_plant::{Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 

@@ -6,7 +6,7 @@
 //! peak `|τ|`, RMS `τ`, control energy `∫ |τ θ̇| dt` and the chattering index
 //! `RMS(Δτ / dt_ctrl)` over consecutive samples.
 
-use hydroarm_plant::{Lanes, Mask, Pair};
+use hydroarm_numerics::{Lanes, Mask, Pair};
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 

@@ -2,7 +2,7 @@
 //! and [`crate::VecEnv`], so that both give the same bits.
 //!
 //! The tick steps a [`Block`] of `L` loops at once, one lane each, in the
-//! lane arithmetic of [`hydroarm_plant::lanes`]: [`crate::evaluate`] runs a
+//! lane arithmetic of [`hydroarm_numerics::lanes`]: [`crate::evaluate`] runs a
 //! block of one, the vector environment blocks of [`BLOCK`] lanes compiled for
 //! the best vector instructions the CPU has. A lane's result depends only on
 //! its own inputs, through the same IEEE operations on every path, so results
@@ -19,7 +19,8 @@
 //!    `d_w(t_k)` held.
 
 use hydroarm_control::{Baseline, CommandLanes, ObserverLanes, ObserverState};
-use hydroarm_plant::{Lanes, Mask, Model, Pair, State, StateLanes};
+use hydroarm_numerics::{Lanes, Mask, Pair};
+use hydroarm_plant::{Model, State, StateLanes};
 use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};

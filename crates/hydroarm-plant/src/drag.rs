@@ -9,7 +9,7 @@
 //! `w = −s*` and `w = L − s*`, which is exact and free of cancellation because
 //! `s*` lies inside the link.
 
-use crate::lanes::Lanes;
+use hydroarm_numerics::Lanes;
 
 /// `1/3`, multiplied rather than divided by (a division is ~4× a multiplication).
 const THIRD: f64 = 1.0 / 3.0;

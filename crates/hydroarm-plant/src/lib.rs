@@ -16,15 +16,12 @@
 
 mod drag;
 mod error;
-pub mod fast;
-pub mod lanes;
 mod model;
 mod params;
 mod trig;
 
 pub use drag::{signed_square_moments, signed_square_moments_lanes};
 pub use error::{PlantError, Result};
-pub use lanes::{Lanes, Mask, Pair};
 pub use model::{solve_symmetric, Model, Plant, State, StateLanes, Sym};
 pub use nalgebra::{Matrix2, Vector2};
 pub use params::{AddedMass, PlantParams};

@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::drag::signed_square_moments_lanes;
 use crate::error::Result;
-use crate::lanes::{Lanes, Mask, Pair};
 use crate::params::{AddedMass, PlantParams};
 use crate::trig::Trig;
+use hydroarm_numerics::{Lanes, Mask, Pair};
 
 /// Joint angles and rates `x = [θ1, θ2, θ̇1, θ̇2]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

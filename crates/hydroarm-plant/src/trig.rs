@@ -7,8 +7,8 @@
 //! polynomial of the (small) stage increment, so a step costs two `sin_cos`
 //! evaluations instead of eight.
 
-use crate::fast::{self, COS_TAYLOR, SIN_TAYLOR};
-use crate::lanes::Lanes;
+use hydroarm_numerics::fast::{self, COS_TAYLOR, SIN_TAYLOR};
+use hydroarm_numerics::Lanes;
 
 /// Sines and cosines of `L` configurations `θ = [θ1, θ2]`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -6,7 +6,8 @@
 mod common;
 
 use common::{angles_strategy, params_strategy, rates_strategy, seeded, ADDED_MASS};
-use hydroarm_plant::{AddedMass, Lanes, Plant, PlantParams, State, Trig, Vector2};
+use hydroarm_numerics::Lanes;
+use hydroarm_plant::{AddedMass, Plant, PlantParams, State, Trig, Vector2};
 use proptest::prelude::*;
 
 fn axpy(x: &State, h: f64, k: &State) -> State {

@@ -2,7 +2,8 @@
 //! in vector registers, compiled once per instruction set and dispatched at
 //! run time.
 
-use hydroarm_plant::{Lanes, Mask, Model, Pair};
+use hydroarm_numerics::{Lanes, Mask, Pair};
+use hydroarm_plant::Model;
 use hydroarm_scenario::{Scenario, ScenarioRng};
 
 use super::batch::Slots;
@@ -136,40 +137,37 @@ struct Frames<'a, const W: usize> {
     drive: &'a Drive<W>,
 }
 
-/// Copies of [`Frames::run_generic`] compiled for more instructions than the
-/// build target's baseline; callers check the CPU first.
-macro_rules! compiled_for {
-    ($($name:ident = $features:literal),* $(,)?) => {$(
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = $features)]
-        fn $name(&self, run: &mut BlockRun<'_, W>) {
-            self.run_generic(run)
-        }
-    )*};
-}
-
 impl<const W: usize> Frames<'_, W> {
-    /// Runs the ticks with the fastest instruction set allowed.
+    /// Runs the ticks with the fastest instruction set allowed: a copy of
+    /// [`Frames::run_generic`] compiled for each instruction set of
+    /// [`hydroarm_numerics::instruction_sets!`], or the baseline one.
     fn run(&self, run: &mut BlockRun<'_, W>) {
         if W == 1 {
             // A single lane is scalar code: wider registers do not help it.
             return self.run_generic(run);
         }
-        match self.shared.isa {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `InstructionSet::resolve` checked that the CPU has these features.
-            InstructionSet::Avx512 => unsafe { self.run_avx512(run) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            InstructionSet::Avx2 => unsafe { self.run_avx2(run) },
-            _ => self.run_generic(run),
+        let frames = self;
+        macro_rules! dispatch {
+            ([] $($name:ident => [$($feature:tt),*];)*) => {
+                match frames.shared.isa {
+                    $(InstructionSet::$name => {
+                        hydroarm_numerics::with_features!([$($feature),*]
+                            fn compiled<const L: usize>(f: &Frames<'_, L>, run: &mut BlockRun<'_, L>) {
+                                f.run_generic(run)
+                            }
+                        );
+                        // SAFETY: `InstructionSet::resolve` checked that the CPU
+                        // has these features.
+                        #[cfg(target_arch = "x86_64")]
+                        return unsafe { compiled(frames, run) };
+                    })*
+                    _ => {}
+                }
+            };
         }
+        hydroarm_numerics::instruction_sets!(dispatch);
+        self.run_generic(run)
     }
-
-    compiled_for!(
-        run_avx512 = "avx512f,avx512dq,avx512vl,avx2,fma",
-        run_avx2 = "avx2,fma",
-    );
 
     #[inline(always)]
     fn run_generic(&self, run: &mut BlockRun<'_, W>) {
