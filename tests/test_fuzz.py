@@ -216,7 +216,7 @@ FUZZ = settings(
 CASES = {
     "case": configs(),
     "num_envs": st.integers(1, 20),
-    "num_threads": st.integers(1, 3),
+    "num_threads": st.integers(0, 3),
     "mode": st.sampled_from(["NEXT_STEP", "SAME_STEP"]),
     "seed": st.integers(0, 2**32 - 1),
 }

@@ -383,3 +383,25 @@ def test_rllib_in_the_local_env_runner_trains_and_evaluates(tmp_path: Path) -> N
     obs = np.zeros((3, 22), dtype=np.float32)
     a = run.policy(obs)
     assert a.shape == (3, 2) and np.all(np.abs(a) <= 1.0)
+
+
+def test_a_one_cpu_task_on_the_cluster_steps_on_one_thread(cluster: str) -> None:
+    # Ray sets OMP_NUM_THREADS to a task's CPU share, which the automatic
+    # thread count of a batch respects; a two-CPU task may use two.
+    code = f"""
+import json, ray
+ray.init(address={cluster!r}, log_to_driver=False)
+
+@ray.remote(num_cpus=1)
+def threads():
+    from hydroarm import _native
+    return _native.VecEnv(4096, "{{}}").num_threads
+
+print(json.dumps(ray.get([threads.remote() for _ in range(2)])))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "RAYON_NUM_THREADS")}
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=240
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == [1, 1]

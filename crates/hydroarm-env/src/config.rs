@@ -263,7 +263,10 @@ pub struct EnvConfig {
     pub max_error: f64,
     /// Autoreset mode.
     pub autoreset: Autoreset,
-    /// Threads stepping the batch: 0 uses rayon's global pool, 1 steps serially.
+    /// Threads stepping the batch: 0 (the default) chooses from the batch's
+    /// work, the cores the process may use and `RAYON_NUM_THREADS` /
+    /// `OMP_NUM_THREADS` (which Ray sets to a worker's CPU share); 1 steps
+    /// serially. Results are the same bits whatever the count.
     pub num_threads: usize,
     /// Vector instructions of the kernel (`auto`, `baseline`, `avx2`,
     /// `avx512`); results are the same bits with each.
@@ -297,7 +300,7 @@ impl Default for EnvConfig {
             reward: RewardConfig::default(),
             max_error: 1.0,
             autoreset: Autoreset::NextStep,
-            num_threads: 1,
+            num_threads: 0,
             instruction_set: InstructionSet::Auto,
         }
     }

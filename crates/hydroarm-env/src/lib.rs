@@ -26,5 +26,5 @@ pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};
 pub use metrics::{Metrics, MetricsAccumulator, MetricsLanes, Sample, SampleLanes};
 pub use vec_env::{
     Buffers, Divergence, EnvSnapshot, Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
-    RENDER_WIDTH, REWARD_TERMS,
+    RENDER_WIDTH, REWARD_TERMS, THREAD_CAP_VARIABLES,
 };

@@ -391,6 +391,12 @@ impl PyVecEnv {
         Ok(read(slf)?.env.obs_dim())
     }
 
+    /// The threads stepping the batch: `num_threads`, or the automatic choice when it is 0.
+    #[getter]
+    fn num_threads(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(read(slf)?.env.num_threads())
+    }
+
     /// Agent steps per episode.
     #[getter]
     fn episode_steps(slf: &Bound<'_, Self>) -> PyResult<u64> {

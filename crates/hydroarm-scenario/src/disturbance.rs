@@ -404,7 +404,7 @@ impl Impulses {
             return Err(Fields::new("").error(
                 "duration",
                 duration,
-                "too many impulse events for disturbance.rate",
+                "too many impulse events for `disturbance.rate`",
             ));
         }
         // (time, change, +1 pulse start / −1 pulse end / 0 step)

@@ -287,7 +287,7 @@ impl RandomSplineConfig {
             return Err(Fields::new("").error(
                 "duration",
                 duration,
-                "too many spline segments for reference.segment_duration",
+                "too many spline segments for `reference.segment_duration`",
             ));
         }
         let (m, vmax, amax) = (self.max_angle, self.max_velocity, self.max_acceleration);
@@ -399,7 +399,7 @@ impl PointToPointConfig {
             return Err(Fields::new("").error(
                 "duration",
                 duration,
-                "too many moves for reference.move_duration",
+                "too many moves for `reference.move_duration`",
             ));
         }
         let m = self.max_angle;

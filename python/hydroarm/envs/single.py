@@ -178,7 +178,10 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``initial_state`` (``relative_to_reference``, ``theta``, ``theta_dot``).
     * ``observation`` (scales, ``privileged``), ``reward`` (``e_scale``,
       ``w_u``, ``w_da``), ``max_error`` (rad).
-    * ``num_threads``: threads stepping the batch (1; 0 for rayon's global pool).
+    * ``num_threads``: threads stepping the batch; 0 (the default) chooses from
+      the batch's work, the cores the process may use and ``RAYON_NUM_THREADS`` /
+      ``OMP_NUM_THREADS`` (Ray sets the latter to a worker's CPU share), never
+      more than one when a call is too small to split; 1 steps serially.
     * ``instruction_set``: vector instructions of the kernel (``"auto"``, the
       fastest the CPU has; ``"baseline"``, ``"avx2"``, ``"avx512"``). Every
       choice gives the same bits; an unsupported one raises ``ConfigError``.

@@ -30,6 +30,7 @@ mod buffers;
 mod finish;
 mod observation;
 mod reset;
+mod threads;
 
 use std::sync::Arc;
 
@@ -41,6 +42,7 @@ use serde::{Deserialize, Serialize};
 pub use buffers::{Buffers, Outputs, RENDER_WIDTH, REWARD_TERMS};
 pub use finish::Divergence;
 pub use observation::{OBSERVATION_FEATURES, PRIVILEGED_FEATURES};
+pub use threads::THREAD_CAP_VARIABLES;
 
 use crate::config::{Autoreset, EnvConfig, InstructionSet};
 use crate::error::{EnvError, Result};
@@ -165,8 +167,12 @@ impl VecEnv {
             config.continuous_disturbance,
             &placeholder.disturbance,
         )?;
-        let pool = match config.num_threads {
-            0 | 1 => None,
+        let threads = match config.num_threads {
+            0 => threads::automatic(num_envs, config.frame_skip as usize),
+            n => n,
+        };
+        let pool = match threads {
+            1 => None,
             n => Some(
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(n)
@@ -210,6 +216,13 @@ impl VecEnv {
     /// The configuration.
     pub fn config(&self) -> &EnvConfig {
         &self.shared.config
+    }
+
+    /// The threads stepping the batch (`num_threads`, or the automatic choice when it is 0).
+    pub fn num_threads(&self) -> usize {
+        self.pool
+            .as_ref()
+            .map_or(1, rayon::ThreadPool::current_num_threads)
     }
 
     /// The instruction set the kernel runs on (`Auto` resolved).
@@ -388,10 +401,6 @@ impl VecEnv {
             Some(pool) => {
                 let grain = grain(pool.current_num_threads());
                 pool.install(|| run_split(shared, slots, grain, &f))
-            }
-            // 0: rayon's global pool.
-            None if shared.config.num_threads == 0 => {
-                run_split(shared, slots, grain(rayon::current_num_threads()), &f)
             }
             None => {
                 let mut slots = slots;
