@@ -207,10 +207,16 @@ def test_bench_quick_prints_every_cell(tmp_path: Path, capsys: pytest.CaptureFix
     rows = [line.split() for line in out.splitlines() if line.startswith("hydroarm VecEnv")]
     assert [(int(r[2]), r[3], int(r[4]), int(r[5])) for r in rows] == grid(quick=True)
     assert sum(line.startswith("Acrobot-v1 ") for line in out.splitlines()) == 2
+    surfaces = [line for line in out.splitlines() if line.startswith("hydroarm gymnasium.make")]
+    assert len(surfaces) == 2
+    assert "gymnasium.make(...).unwrapped µs/step / native N=1 fs=1 µs/step" in out
     assert "Ratios (measured in this run):" in out
     assert "Targets:" in out
     data = json.loads(path.read_text(encoding="utf-8"))
-    assert len(data["cells"]) == len(grid(quick=True)) + 2
+    # Acrobot single and vector, the two Gymnasium surfaces; with envpool, its
+    # cell and hydroarm's N = 256 cell it is compared with.
+    peers = 2 if data["machine"]["envpool"] else 0
+    assert len(data["cells"]) == len(grid(quick=True)) + 2 + 2 + peers
     for cell in data["cells"]:
         assert cell["calls"] > 0 and cell["seconds"] > 0.0
     assert {t["target"] for t in data["targets"]} == set(TARGETS.values())

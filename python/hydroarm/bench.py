@@ -1,11 +1,17 @@
-"""Throughput of the native vector environment, beside Gymnasium's Acrobot-v1.
+"""Throughput of the native vector environment, beside Gymnasium's Acrobot-v1
+and envpool's.
 
 :func:`run_bench` measures every cell of the grid (number of environments N,
 control mode, frame skip, threads) by stepping ``hydroarm._native.VecEnv`` with
-a preallocated zero action for a fixed wall-time budget, and Gymnasium's
+a preallocated zero action for a fixed wall-time budget; the per-call cost of
+the two Gymnasium surfaces users call (``gymnasium.make(...).unwrapped`` and
+``gymnasium.make_vec(..., num_envs=1)``) beside the native layer's; Gymnasium's
 pure-Python two-link arm ``Acrobot-v1`` (single env and ``SyncVectorEnv``) with
-pre-sampled random actions; :func:`format_bench` prints the table, the ratios
-and the targets. The numbers depend on the machine; tests never assert them.
+pre-sampled random actions; and, when ``envpool`` is installed, its C++
+``Acrobot-v1`` at N = 256 on one thread, alternated three times with hydroarm's
+N = 256, ``frame_skip = 1`` cell (best of each). :func:`format_bench` prints the
+table, the ratios and the targets. The numbers depend on the machine; tests
+never assert them.
 """
 
 from __future__ import annotations
@@ -55,10 +61,13 @@ class BenchCell:
     """One measured configuration."""
 
     backend: str
-    """``hydroarm`` or ``acrobot`` (Gymnasium's ``Acrobot-v1``)."""
+    """``hydroarm`` (the native ``VecEnv``), ``gymnasium-make`` or
+    ``gymnasium-make-vec`` (the Gymnasium surfaces over it), ``acrobot``
+    (Gymnasium's ``Acrobot-v1``) or ``envpool`` (envpool's ``Acrobot-v1``)."""
     num_envs: int
     control: str
-    """``direct``/``residual`` for hydroarm; ``single``/``sync-vector`` for Acrobot."""
+    """``direct``/``residual`` for hydroarm and its surfaces; ``single``/``sync-vector``
+    for Acrobot; ``acrobot`` for envpool."""
     frame_skip: int
     num_threads: int
     calls: int
@@ -209,6 +218,66 @@ def _bench_acrobot(num_envs: int | None, budget: float) -> BenchCell:
     return BenchCell("acrobot", num_envs, "sync-vector", 1, 1, calls, seconds)
 
 
+def _bench_surfaces(budget: float) -> list[BenchCell]:
+    """One ``step`` call of ``gymnasium.make(...).unwrapped`` and of
+    ``gymnasium.make_vec(..., num_envs=1)``, N = 1, ``frame_skip = 1``, residual
+    control (the episode outlasts the budget, so no reset is timed)."""
+    import gymnasium
+
+    kwargs: dict[str, Any] = {"frame_skip": 1, "control": "residual", "duration": 1e4}
+    single = gymnasium.make("hydroarm/Tracking-v0", **kwargs).unwrapped
+    single.reset(seed=0)
+    action = np.zeros(2, dtype=np.float32)
+    calls, seconds = measure(lambda: single.step(action), budget)
+    cells = [BenchCell("gymnasium-make", 1, "residual", 1, 1, calls, seconds)]
+    vec = gymnasium.make_vec(
+        "hydroarm/Tracking-v0", num_envs=1, vectorization_mode="vector_entry_point", **kwargs
+    )
+    vec.reset(seed=0)
+    actions = np.zeros((1, 2), dtype=np.float32)
+    calls, seconds = measure(lambda: vec.step(actions), budget)
+    cells.append(BenchCell("gymnasium-make-vec", 1, "residual", 1, 1, calls, seconds))
+    vec.close()
+    return cells
+
+
+def envpool_version() -> str | None:
+    """envpool's version when it can be imported, else ``None``."""
+    try:
+        import envpool  # type: ignore[import-not-found, unused-ignore]
+    except ImportError:
+        return None
+    return str(envpool.__version__)
+
+
+def _bench_envpool(num_envs: int, budget: float) -> BenchCell:
+    """envpool's C++ ``Acrobot-v1``, ``num_envs`` in one synchronous batch on one thread."""
+    import warnings
+
+    import envpool
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its Box precision warning
+        env = envpool.make_gymnasium(
+            "Acrobot-v1", num_envs=num_envs, batch_size=num_envs, num_threads=1, seed=0
+        )
+    env.reset()
+    actions = np.random.default_rng(0).integers(0, 3, size=num_envs)
+    calls, seconds = measure(lambda: env.step(actions), budget)
+    env.close()
+    return BenchCell("envpool", num_envs, "acrobot", 1, 1, calls, seconds)
+
+
+def _best(cells: Sequence[BenchCell]) -> BenchCell:
+    return max(cells, key=lambda c: c.agent_steps_per_s)
+
+
+ENVPOOL_NUM_ENVS = 256
+"""The batch of the envpool comparison (hydroarm at frame_skip = 1 against Acrobot-v1)."""
+ALTERNATIONS = 3
+"""Each side of the envpool comparison is measured this many times, alternately."""
+
+
 def grid(quick: bool = False) -> list[tuple[int, str, int, int]]:
     """The hydroarm cells ``(num_envs, control, frame_skip, num_threads)`` to measure."""
     cells = []
@@ -242,6 +311,36 @@ def run_bench(
         if progress is not None:
             progress(f"Acrobot-v1 {'single' if n_acro is None else f'SyncVectorEnv N={n_acro}'}")
         cells.append(_bench_acrobot(n_acro, seconds))
+    if progress is not None:
+        progress("gymnasium.make / make_vec surfaces, N=1 frame_skip=1")
+    cells += _bench_surfaces(seconds)
+    peer = envpool_version()
+    if peer is not None:
+        n = ENVPOOL_NUM_ENVS
+        ours: list[BenchCell] = []
+        theirs: list[BenchCell] = []
+        for k in range(ALTERNATIONS):
+            if progress is not None:
+                progress(
+                    f"envpool Acrobot-v1 N={n} against hydroarm N={n} ({k + 1}/{ALTERNATIONS})"
+                )
+            ours.append(_bench_hydroarm(n, "direct", 1, 1, seconds))
+            theirs.append(_bench_envpool(n, seconds))
+        cells.append(_best(theirs))
+        # The best of hydroarm's alternations replaces its grid cell.
+        grid_cell = next(
+            (
+                c
+                for c in cells
+                if (c.backend, c.num_envs, c.control, c.frame_skip, c.num_threads)
+                == ("hydroarm", n, "direct", 1, 1)
+            ),
+            None,
+        )
+        best = _best([*ours, *([grid_cell] if grid_cell else [])])
+        cells = [best if c is grid_cell else c for c in cells]
+        if grid_cell is None:
+            cells.append(best)
     import gymnasium
 
     machine = {
@@ -253,13 +352,38 @@ def run_bench(
         "numpy": np.__version__,
         "gymnasium": gymnasium.__version__,
         "hydroarm": _native.__version__,
+        "envpool": peer,
     }
     return BenchResult(cells=cells, seconds_per_cell=seconds, machine=machine)
 
 
 def ratios(result: BenchResult) -> list[tuple[str, float]]:
-    """The hydroarm / Acrobot ratios that both sides of were measured."""
+    """The hydroarm / peer ratios and the per-call costs of the Gymnasium
+    surfaces over the native layer, where both sides were measured."""
     out: list[tuple[str, float]] = []
+    native = result.find("hydroarm", 1, "direct", 1, 1)
+    for backend, label in (
+        ("gymnasium-make", "gymnasium.make(...).unwrapped"),
+        ("gymnasium-make-vec", "gymnasium.make_vec(..., num_envs=1)"),
+    ):
+        surface = result.find(backend, 1, "residual")
+        if surface is not None and native is not None:
+            out.append(
+                (
+                    f"{label} µs/step / native N=1 fs=1 µs/step",
+                    surface.us_per_call / native.us_per_call,
+                )
+            )
+    peer = result.find("envpool", ENVPOOL_NUM_ENVS, "acrobot")
+    ours_256 = result.find("hydroarm", ENVPOOL_NUM_ENVS, "direct", 1, 1)
+    if peer is not None and ours_256 is not None:
+        out.append(
+            (
+                f"hydroarm N={ENVPOOL_NUM_ENVS} fs=1 steps/s / envpool Acrobot-v1 "
+                f"N={ENVPOOL_NUM_ENVS} (one thread each, best of {ALTERNATIONS})",
+                ours_256.agent_steps_per_s / peer.agent_steps_per_s,
+            )
+        )
     single = result.find("acrobot", 1, "single")
     ours = result.find("hydroarm", 1, "direct", 1, 1)
     if single is not None and ours is not None:
@@ -338,18 +462,25 @@ def format_bench(result: BenchResult) -> str:
         f"on {m.get('cpu_count', '?')} CPUs (other processes' load depresses every rate)",
         "",
     ]
+    names = {
+        "hydroarm": "hydroarm VecEnv",
+        "gymnasium-make": "hydroarm gymnasium.make",
+        "gymnasium-make-vec": "hydroarm gymnasium.make_vec",
+        "acrobot": "Acrobot-v1",
+        "envpool": "envpool Acrobot-v1",
+    }
+    ours = ("hydroarm", "gymnasium-make", "gymnasium-make-vec")
     rows = []
     for c in result.cells:
-        name = "hydroarm VecEnv" if c.backend == "hydroarm" else "Acrobot-v1"
         rows.append(
             [
-                name,
+                names[c.backend],
                 str(c.num_envs),
                 c.control,
-                str(c.frame_skip) if c.backend == "hydroarm" else "-",
-                str(c.num_threads) if c.backend == "hydroarm" else "-",
+                str(c.frame_skip) if c.backend in ours else "-",
+                str(c.num_threads) if c.backend in ours + ("envpool",) else "-",
                 _rate(c.agent_steps_per_s),
-                _rate(c.ticks_per_s) if c.backend == "hydroarm" else "-",
+                _rate(c.ticks_per_s) if c.backend in ours else "-",
                 f"{c.us_per_call:,.2f}",
             ]
         )
@@ -369,7 +500,9 @@ def format_bench(result: BenchResult) -> str:
     out += [
         "",
         "hydroarm: zero actions, reset(seed=0), autoreset inside the native loop; Acrobot:",
-        "pre-sampled random actions, gymnasium.make wrappers, SyncVectorEnv autoreset.",
+        "pre-sampled random actions, gymnasium.make wrappers, SyncVectorEnv autoreset;",
+        "envpool: pre-sampled random actions, one thread, synchronous batch"
+        + ("." if m.get("envpool") else " (not installed: pip install envpool)."),
         "",
         "Ratios (measured in this run):",
     ]
