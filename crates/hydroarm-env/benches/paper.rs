@@ -28,9 +28,11 @@ fn vec_env(c: &mut Criterion) {
     group.sample_size(10);
     for (n, frame_skip) in [(1usize, 1u32), (1, 100), (256, 100)] {
         for control in [Control::Direct, Control::Residual] {
+            // One thread, as every run of this bench since it was written.
             let config = EnvConfig {
                 control,
                 frame_skip,
+                num_threads: 1,
                 ..EnvConfig::default()
             };
             let mut env = VecEnv::new(config, n).unwrap();
@@ -56,6 +58,7 @@ fn instruction_sets(c: &mut Criterion) {
         let config = EnvConfig {
             control: Control::Residual,
             instruction_set: *isa,
+            num_threads: 1,
             ..EnvConfig::default()
         };
         let mut env = VecEnv::new(config, n).unwrap();

@@ -18,6 +18,11 @@ fn main() {
             ..EnvConfig::default()
         },
     };
+    // One thread, as at every earlier commit, so that its ns/tick compare.
+    let config = EnvConfig {
+        num_threads: 1,
+        ..config
+    };
     let mut env = VecEnv::new(config, n).unwrap();
     let mut buf = Buffers::for_env(&env);
     env.reset(Some(0), None, None, buf.outputs()).unwrap();
