@@ -89,6 +89,33 @@ def test_pickled_and_deep_copied_environments_keep_their_episode(how: str) -> No
     assert isinstance(pickle.loads(pickle.dumps(env.get_state())), EnvState)
 
 
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+def test_pickled_and_deep_copied_vector_environments_keep_every_episode(
+    how: str, mode: str
+) -> None:
+    vec = gym.make_vec(
+        "hydroarm/ResidualTracking-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=mode,
+        **VARIED,
+    )
+    vec.reset(seed=2)
+    for k in range(30):
+        vec.step(actions(k, (3, 2)))
+    twin = pickle.loads(pickle.dumps(vec)) if how == "pickle" else copy.deepcopy(vec)
+    assert twin.spec == vec.spec and twin.autoreset_mode == vec.autoreset_mode
+    ends = 0
+    for k in range(30, 100):  # crosses the 60-step episodes' ends and resets
+        a, b = vec.step(actions(k, (3, 2))), twin.step(actions(k, (3, 2)))
+        for x, y in zip(a[:4], b[:4], strict=True):
+            assert np.array_equal(x, y)
+        assert np.array_equal(a[4]["tracking_error"], b[4]["tracking_error"])
+        ends += int(a[2].sum() + a[3].sum())
+    assert ends == 3
+
+
 def test_vector_snapshots_move_between_batches_and_touch_no_other_environment() -> None:
     vec = TrackingVectorEnv(5, control="residual", num_threads=2, **VARIED)
     vec.reset(seed=3)

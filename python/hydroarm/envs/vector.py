@@ -363,6 +363,42 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         obs: NDArray[np.float32] = self._outputs.obs[index].copy()
         return obs
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The native batch is not picklable: its configuration and every
+        # environment's snapshot are, and rebuild it.
+        return {
+            "num_envs": self.num_envs,
+            "task": self._task,
+            "config": self._native.config,
+            "render_mode": self.render_mode,
+            "render_size": self.render_size,
+            "autoreset_mode": self.autoreset_mode,
+            "states": [self.get_state(i) for i in range(self.num_envs)],
+            "seeded": self._seeded.copy(),
+            "np_random": getattr(self, "_np_random", None),
+            "np_random_seed": getattr(self, "_np_random_seed", None),
+            "spec": self.spec,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        config = json.loads(state["config"])
+        config.pop("autoreset")
+        TrackingVectorEnv.__init__(
+            self,
+            state["num_envs"],
+            task=state["task"],
+            render_mode=state["render_mode"],
+            render_size=state["render_size"],
+            autoreset_mode=state["autoreset_mode"],
+            **config,
+        )
+        for i, env_state in enumerate(state["states"]):
+            self.set_state(i, env_state)
+        self._seeded = state["seeded"]
+        self._np_random = state["np_random"]
+        self._np_random_seed = state["np_random_seed"]
+        self.spec = state["spec"]
+
     def render_frames(self, indices: Sequence[int] | None = None) -> tuple[NDArray[np.uint8], ...]:
         """One ``H × W × 3`` uint8 frame per environment of ``indices`` (all by default),
         whatever the render mode."""
