@@ -235,3 +235,23 @@ def test_a_second_thread_gets_a_busy_error_not_a_borrow_error() -> None:
     assert errors, "the second thread never met the first"
     assert all(isinstance(e, BusyError) for e in errors), {type(e) for e in errors}
     assert "another thread" in str(errors[0])
+
+
+def test_float32_actions_step_exactly_as_their_float64_values() -> None:
+    # float32 (the action space's dtype) is read without numpy's conversion.
+    a, b = native_batch(4, control="residual"), native_batch(4, control="residual")
+    a.reset(seed=1)
+    b.reset(seed=1)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        act = rng.uniform(-1, 1, size=(4, 2)).astype(np.float32)
+        a.step(act)
+        b.step(act.astype(np.float64))
+        assert np.array_equal(a.buffers()["obs"], b.buffers()["obs"])
+    with pytest.raises(ActionError, match=r"actions\[2, 1\]"):
+        a.step(np.array([[0, 0], [0, 0], [0, np.nan], [0, 0]], dtype=np.float32))
+    with pytest.raises(ActionError, match="shape"):
+        a.step(np.zeros((4, 3), dtype=np.float32))
+    # A non-contiguous float32 view is read as well.
+    wide = np.zeros((4, 4), dtype=np.float32)
+    a.step(wide[:, ::2])

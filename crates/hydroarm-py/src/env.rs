@@ -17,7 +17,7 @@ use hydroarm_env::{
     evaluate as run_evaluate, Control, EnvConfig, EnvSnapshot, EvaluateConfig, Evaluation, Metrics,
     Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
 };
-use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -321,14 +321,29 @@ impl PyVecEnv {
         let py = slf.py();
         let mut this = write(slf)?;
         let n = this.env.num_envs();
-        let array = as_f64_array(actions, "actions").map_err(action_error)?;
-        check_shape("actions", array.shape(), &[n, 2]).map_err(action_error)?;
-        let copied;
-        let values: &[f64] = match array.as_slice() {
-            Ok(slice) => slice,
-            Err(_) => {
-                copied = array.as_array().iter().copied().collect::<Vec<f64>>();
-                &copied
+        let (array, copied, widened);
+        let values: &[f64] = if let Ok(single) = actions.cast::<PyArray2<f32>>() {
+            // float32, the dtype of the action space: widened here (exactly),
+            // which costs less than numpy's conversion to a new array.
+            let single = single
+                .try_readonly()
+                .map_err(|e| action_error(PyValueError::new_err(format!("actions: {e}"))))?;
+            check_shape("actions", single.shape(), &[n, 2]).map_err(action_error)?;
+            widened = single
+                .as_array()
+                .iter()
+                .map(|&x| f64::from(x))
+                .collect::<Vec<f64>>();
+            &widened
+        } else {
+            array = as_f64_array(actions, "actions").map_err(action_error)?;
+            check_shape("actions", array.shape(), &[n, 2]).map_err(action_error)?;
+            match array.as_slice() {
+                Ok(slice) => slice,
+                Err(_) => {
+                    copied = array.as_array().iter().copied().collect::<Vec<f64>>();
+                    &copied
+                }
             }
         };
         check_finite("actions", values, &[n, 2]).map_err(action_error)?;

@@ -325,11 +325,11 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         native.step(check_actions(action, (2,)).reshape(1, 2))
         terminated = bool(out.terminated[0])
         truncated = bool(out.truncated[0])
-        terms = out.reward_terms[0]
+        tracking, torque, rate = out.reward_terms[0].tolist()
         info: dict[str, Any] = {
-            REWARD_TERMS[0]: float(terms[0]),
-            REWARD_TERMS[1]: float(terms[1]),
-            REWARD_TERMS[2]: float(terms[2]),
+            REWARD_TERMS[0]: tracking,
+            REWARD_TERMS[1]: torque,
+            REWARD_TERMS[2]: rate,
             "diverged": DIVERGED[int(out.diverged[0])],
         }
         if terminated or truncated:
