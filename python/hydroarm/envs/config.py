@@ -202,7 +202,8 @@ def native_batch(
     keyword arguments, checked as :class:`~hydroarm.envs.TrackingVectorEnv` checks them.
 
     The batch (``hydroarm._native.VecEnv``) has no Gymnasium layer: ``reset``
-    and ``step`` write its arrays (``obs``, ``rewards``, ``terminated``,
+    and ``step`` write its arrays (``buffers()``, by name in
+    :class:`~hydroarm.envs.NativeOutputs`: ``obs``, ``rewards``, ``terminated``,
     ``truncated``, ``render_state``, …) in place, and ``episode_metrics(i)``
     includes the native ``samples``. Its autoreset is the ``autoreset`` field
     (``"next_step"`` unless given). Environment ``i`` reset with seed ``s``
@@ -212,7 +213,7 @@ def native_batch(
 
     >>> batch = native_batch(2, "tracking", duration=0.5, control="residual")
     >>> batch.reset(seeds=[0, 1])
-    >>> batch.obs.shape, batch.episode_steps
+    >>> batch.buffers()["obs"].shape, batch.episode_steps
     ((2, 22), 50)
 
     Raises:
