@@ -223,28 +223,32 @@ impl From<NativeError> for PyErr {
             NativeError::Control(err) => config_error(err.to_string()),
             NativeError::Scenario(err) => config_error(err.to_string()),
             NativeError::Env(err) => {
-                let kind = match &err {
-                    EnvError::InvalidConfig { .. } => Kind::Config,
-                    EnvError::InvalidAction { .. } => Kind::Action,
+                let message = err.to_string();
+                let (kind, cause) = match &err {
+                    EnvError::InvalidConfig { .. } => (Kind::Config, None),
+                    EnvError::InvalidAction { .. } => (Kind::Action, None),
                     EnvError::WrongLength { what, .. } if what.starts_with("actions") => {
-                        Kind::Action
+                        (Kind::Action, None)
                     }
-                    EnvError::WrongLength { .. } => Kind::Length,
-                    EnvError::NotReset { .. } => Kind::ResetNeeded,
-                    EnvError::Snapshot(_) => Kind::State,
-                    EnvError::IndexOutOfRange { .. } => {
-                        return pyo3::exceptions::PyIndexError::new_err(err.to_string())
-                    }
+                    EnvError::WrongLength { .. } => (Kind::Length, None),
+                    EnvError::NotReset { .. } => (Kind::ResetNeeded, None),
+                    EnvError::Snapshot(_) => (Kind::State, None),
+                    // The source becomes the Python exception's __cause__.
                     EnvError::ThreadPool { source, .. } => {
-                        let err_ = Kind::ThreadPool.err(err.to_string());
-                        Python::attach(|py| {
-                            err_.set_cause(py, Some(PyRuntimeError::new_err(source.to_string())));
-                        });
-                        return err_;
+                        (Kind::ThreadPool, Some(source.to_string()))
                     }
-                    _ => return PyErr::new::<HydroarmError, _>(err.to_string()),
+                    EnvError::IndexOutOfRange { .. } => {
+                        return pyo3::exceptions::PyIndexError::new_err(message)
+                    }
+                    _ => return PyErr::new::<HydroarmError, _>(message),
                 };
-                kind.err(err.to_string())
+                let py_err = kind.err(message);
+                if let Some(cause) = cause {
+                    Python::attach(|py| {
+                        py_err.set_cause(py, Some(PyRuntimeError::new_err(cause)));
+                    });
+                }
+                py_err
             }
         }
     }
@@ -286,6 +290,50 @@ mod tests {
                 message.contains("m1") && message.contains("-3.5"),
                 "{message}"
             );
+        });
+    }
+
+    #[test]
+    fn each_env_error_becomes_its_own_class_with_its_message() {
+        Python::initialize();
+        Python::attach(|py| {
+            let cases = [
+                (
+                    EnvError::InvalidAction {
+                        env: 0,
+                        joint: 1,
+                        value: f64::NAN,
+                    },
+                    Kind::Action,
+                ),
+                (
+                    EnvError::WrongLength {
+                        what: "actions (2 per environment)",
+                        got: 3,
+                        expected: 4,
+                    },
+                    Kind::Action,
+                ),
+                (
+                    EnvError::WrongLength {
+                        what: "seeds",
+                        got: 3,
+                        expected: 4,
+                    },
+                    Kind::Length,
+                ),
+                (EnvError::NotReset { env: Some(2) }, Kind::ResetNeeded),
+                (EnvError::Snapshot("not one".to_owned()), Kind::State),
+            ];
+            for (error, kind) in cases {
+                let message = error.to_string();
+                let err: PyErr = NativeError::from(error).into();
+                assert!(err.get_type(py).is(kind.class(py).unwrap()), "{message}");
+                assert_eq!(err.value(py).to_string(), message);
+            }
+            let err: PyErr =
+                NativeError::from(EnvError::IndexOutOfRange { index: 3, len: 2 }).into();
+            assert!(err.is_instance_of::<pyo3::exceptions::PyIndexError>(py));
         });
     }
 }
