@@ -287,7 +287,7 @@ def run_episodes(
             env.step(a)
             steps[~done] += 1
             if tr is not None and not done[tr]:
-                r = RenderState.of(env, tr)
+                r = RenderState.from_row(outputs.render_state[tr])
                 trace["e1"].append(r.theta_d[0] - r.theta[0])
                 trace["e2"].append(r.theta_d[1] - r.theta[1])
                 trace["tau1"].append(r.tau[0])

@@ -19,15 +19,26 @@ ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = """
 import json, math, sys
 import gymnasium as gym
+import numpy as np
 import hydroarm
 env = gym.make("hydroarm/Tracking-v0", duration=0.2)
 obs, _ = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 result = hydroarm.evaluate("fteso-gftsmc", duration=1.0)
+# The run-time dispatch: every instruction set the CPU has gives baseline's bits.
+flags = open("/proc/cpuinfo").read().split()
+wanted = {"avx2": ["avx2", "fma"], "avx512": ["avx512f", "avx512dq", "avx512vl", "avx2", "fma"]}
+same = {}
+for isa in ["baseline"] + [k for k, need in wanted.items() if all(f in flags for f in need)]:
+    batch = hydroarm.envs.native_batch(16, control="residual", instruction_set=isa)
+    batch.reset(seed=3)
+    batch.step(np.full((16, 2), 0.2))
+    same[isa] = batch.buffers()["obs"].tobytes()
 print(json.dumps({
     "module": hydroarm._native.__file__,
     "finite": bool(all(math.isfinite(x) for x in obs) and math.isfinite(reward)),
-    "isa": hydroarm.envs.default_config()["instruction_set"],
+    "isas": sorted(same),
+    "same_bits": len(set(same.values())) == 1,
     "error": result.metrics()["tracking_mean_abs"],
 }))
 """
@@ -66,5 +77,7 @@ def test_the_abi3_wheel_installs_alone_and_runs(tmp_path: Path) -> None:
     out = json.loads(done.stdout.strip().splitlines()[-1])
     assert out["module"].startswith(str(venv)), out
     assert out["finite"]
-    assert out["isa"] == "auto"
+    flags = Path("/proc/cpuinfo").read_text().split()
+    assert ("avx2" in out["isas"]) == ("avx2" in flags and "fma" in flags), out
+    assert out["same_bits"], out
     assert 0.0 < out["error"][0] < 0.1 and 0.0 < out["error"][1] < 0.1, out

@@ -76,6 +76,11 @@ class BenchCell:
     """Wall time of those calls (s)."""
 
     @property
+    def coords(self) -> tuple[str, int, str, int, int]:
+        """``(backend, num_envs, control, frame_skip, num_threads)``."""
+        return (self.backend, self.num_envs, self.control, self.frame_skip, self.num_threads)
+
+    @property
     def agent_steps_per_s(self) -> float:
         """Environment steps per second, summed over the batch."""
         return self.calls * self.num_envs / self.seconds
@@ -109,13 +114,7 @@ class BenchResult:
     ) -> BenchCell | None:
         """The cell with these coordinates, if it was measured."""
         for cell in self.cells:
-            if (cell.backend, cell.num_envs, cell.control, cell.frame_skip, cell.num_threads) == (
-                backend,
-                num_envs,
-                control,
-                frame_skip,
-                num_threads,
-            ):
+            if cell.coords == (backend, num_envs, control, frame_skip, num_threads):
                 return cell
         return None
 
@@ -326,21 +325,10 @@ def run_bench(
                 )
             ours.append(_bench_hydroarm(n, "direct", 1, 1, seconds))
             theirs.append(_bench_envpool(n, seconds))
-        cells.append(_best(theirs))
-        # The best of hydroarm's alternations replaces its grid cell.
-        grid_cell = next(
-            (
-                c
-                for c in cells
-                if (c.backend, c.num_envs, c.control, c.frame_skip, c.num_threads)
-                == ("hydroarm", n, "direct", 1, 1)
-            ),
-            None,
-        )
-        best = _best([*ours, *([grid_cell] if grid_cell else [])])
-        cells = [best if c is grid_cell else c for c in cells]
-        if grid_cell is None:
-            cells.append(best)
+        # The best of hydroarm's alternations (and its grid cell) stands for it.
+        coords = ("hydroarm", n, "direct", 1, 1)
+        ours += [c for c in cells if c.coords == coords]
+        cells = [c for c in cells if c.coords != coords] + [_best(ours), _best(theirs)]
     import gymnasium
 
     machine = {

@@ -437,15 +437,9 @@ impl PyVecEnv {
 }
 
 impl PyVecEnv {
+    /// `IndexError` unless `index` is an environment of the batch.
     fn check_index(&self, index: usize) -> PyResult<()> {
-        let n = self.env.num_envs();
-        if index < n {
-            Ok(())
-        } else {
-            Err(pyo3::exceptions::PyIndexError::new_err(format!(
-                "environment index {index} out of range for {n} environments"
-            )))
-        }
+        Ok(self.env.check_index(index).map_err(NativeError::from)?)
     }
 }
 

@@ -63,6 +63,8 @@ pub(super) struct Shared {
     pub(super) obs_dim: usize,
     pub(super) phi: f64,
     pub(super) isa: InstructionSet,
+    /// The configuration a snapshot records, computed once ([`result_config`]).
+    pub(super) snapshot_config: String,
 }
 
 /// The episode phase of one environment.
@@ -189,6 +191,7 @@ impl VecEnv {
             phi: config.limiter.phi_max,
             obs_dim,
             isa: config.instruction_set.resolve()?,
+            snapshot_config: result_config(&config),
             scenario,
             baseline,
             config,
@@ -256,7 +259,7 @@ impl VecEnv {
         Ok(EnvSnapshot {
             magic: SNAPSHOT_MAGIC,
             format: SNAPSHOT_FORMAT,
-            config: result_config(&self.shared.config),
+            config: self.shared.snapshot_config.clone(),
             parts: self.batch.parts(i),
         })
     }
@@ -268,7 +271,7 @@ impl VecEnv {
     pub fn restore(&mut self, i: usize, snapshot: &EnvSnapshot, out: Outputs<'_>) -> Result<()> {
         self.check_index(i)?;
         out.check(self.num_envs(), self.shared.obs_dim)?;
-        if snapshot.config != result_config(&self.shared.config) {
+        if snapshot.config != self.shared.snapshot_config {
             return Err(EnvError::Snapshot(
                 "the state belongs to an environment of another configuration".to_owned(),
             ));
@@ -279,7 +282,8 @@ impl VecEnv {
         Ok(())
     }
 
-    fn check_index(&self, i: usize) -> Result<()> {
+    /// `IndexOutOfRange` unless `i` is an environment of the batch.
+    pub fn check_index(&self, i: usize) -> Result<()> {
         let n = self.num_envs();
         if i < n {
             Ok(())
