@@ -19,6 +19,7 @@ mod error;
 mod model;
 mod params;
 mod trig;
+mod water;
 
 pub use drag::{signed_square_moments, signed_square_moments_lanes};
 pub use error::{PlantError, Result};
@@ -26,3 +27,4 @@ pub use model::{solve_symmetric, Model, Plant, State, StateLanes, Sym};
 pub use nalgebra::{Matrix2, Vector2};
 pub use params::{AddedMass, PlantParams};
 pub use trig::Trig;
+pub use water::{Current, Flow, Still, Water, MAX_CURRENT_SPEED};

@@ -17,6 +17,7 @@ use crate::drag::signed_square_moments_lanes;
 use crate::error::Result;
 use crate::params::{AddedMass, PlantParams};
 use crate::trig::Trig;
+use crate::water::{Current, Still, Water};
 use hydroarm_numerics::{Lanes, Mask, Pair};
 
 /// Joint angles and rates `x = [θ1, θ2, θ̇1, θ̇2]`.
@@ -150,7 +151,7 @@ impl<const L: usize> Sym<L> {
 }
 
 #[inline(always)]
-fn add<const L: usize>(a: Pair<L>, b: Pair<L>) -> Pair<L> {
+pub(crate) fn add<const L: usize>(a: Pair<L>, b: Pair<L>) -> Pair<L> {
     [a[0] + b[0], a[1] + b[1]]
 }
 
@@ -183,12 +184,17 @@ pub struct Model<const L: usize> {
     ca2: Lanes<L>,
     // Drag: link 1 term kd1 |θ̇1| θ̇1, link 2 prefactor kd2 = ½ ρ Cd D2.
     kd1: Lanes<L>,
-    kd2: Lanes<L>,
+    pub(crate) kd2: Lanes<L>,
     // Gravity: G1 = g1 cos θ1 + g12 cos(θ1+θ2), G2 = g12 cos(θ1+θ2).
     g1: Lanes<L>,
     g12: Lanes<L>,
-    l1: Lanes<L>,
-    l2: Lanes<L>,
+    pub(crate) l1: Lanes<L>,
+    pub(crate) l2: Lanes<L>,
+    // In a current (docs/model.md §4.3): link 1's drag prefactor ½ ρ Cd D1,
+    // and the fluid-inertia strip coefficients (1 + Cm) ρ π D_k² / 4.
+    pub(crate) kd1_strip: Lanes<L>,
+    pub(crate) kf1: Lanes<L>,
+    pub(crate) kf2: Lanes<L>,
 }
 
 impl<const L: usize> Model<L> {
@@ -215,7 +221,10 @@ impl<const L: usize> Model<L> {
                 }
             };
         }
-        pack!(w11, w11c, w11cc, w12, w12c, w22, hc, ca2, kd1, kd2, g1, g12, l1, l2)
+        pack!(
+            w11, w11c, w11cc, w12, w12c, w22, hc, ca2, kd1, kd2, g1, g12, l1, l2, kd1_strip, kf1,
+            kf2
+        )
     }
 
     /// `Mw(θ) = M + Mm`, which depends on `θ2` only, from `cos θ2`.
@@ -281,13 +290,21 @@ impl<const L: usize> Model<L> {
         [self.g1 * trig.c1 + g2, g2]
     }
 
-    /// `C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ)`.
+    /// `C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ)`, in still water.
     #[inline(always)]
     pub fn bias(&self, trig: &Trig<L>, w: &Pair<L>) -> Pair<L> {
+        self.bias_in(trig, w, &Still)
+    }
+
+    /// The bias in `water`: `C θ̇ + cm + τd + τf + G`, where the drag `τd`
+    /// acts on the velocity relative to the water and `τf` is the push of an
+    /// accelerating current (docs/model.md §4.3).
+    #[inline(always)]
+    pub fn bias_in<W: Water<L>>(&self, trig: &Trig<L>, w: &Pair<L>, water: &W) -> Pair<L> {
         add(
             add(
                 add(self.coriolis(trig, w), self.added_mass_velocity(trig, w)),
-                self.drag(trig, w),
+                water.torque(self, trig, w),
             ),
             self.gravity(trig),
         )
@@ -296,7 +313,19 @@ impl<const L: usize> Model<L> {
     /// `θ̈ = Mw⁻¹ (u − bias)` given the trigonometry and `u = τ + d`.
     #[inline(always)]
     pub fn acceleration(&self, trig: &Trig<L>, w: &Pair<L>, u: &Pair<L>) -> Pair<L> {
-        let r = sub(*u, self.bias(trig, w));
+        self.acceleration_in(trig, w, u, &Still)
+    }
+
+    /// [`Model::acceleration`] in `water`.
+    #[inline(always)]
+    pub fn acceleration_in<W: Water<L>>(
+        &self,
+        trig: &Trig<L>,
+        w: &Pair<L>,
+        u: &Pair<L>,
+        water: &W,
+    ) -> Pair<L> {
+        let r = sub(*u, self.bias_in(trig, w, water));
         self.mass_matrix(trig.c2).solve(&r)
     }
 
@@ -304,8 +333,20 @@ impl<const L: usize> Model<L> {
     /// `x3 = Mw⁻¹ (d_w − C θ̇ − cm − τd − G)` (docs/model.md §5).
     #[inline(always)]
     pub fn lumped_disturbance(&self, state: &StateLanes<L>, d: &Pair<L>) -> Pair<L> {
+        self.lumped_disturbance_in(state, d, &Still)
+    }
+
+    /// [`Model::lumped_disturbance`] in `water`: the current's forces are part
+    /// of what the observers estimate.
+    #[inline(always)]
+    pub fn lumped_disturbance_in<W: Water<L>>(
+        &self,
+        state: &StateLanes<L>,
+        d: &Pair<L>,
+        water: &W,
+    ) -> Pair<L> {
         let trig = Trig::new(state.theta[0], state.theta[1]);
-        self.acceleration(&trig, &state.theta_dot, d)
+        self.acceleration_in(&trig, &state.theta_dot, d, water)
     }
 
     /// One classical RK4 step of length `dt` with the input `u = τ + d` at the
@@ -319,25 +360,40 @@ impl<const L: usize> Model<L> {
         d_start: &Pair<L>,
         dt: f64,
     ) -> (StateLanes<L>, Pair<L>) {
+        self.rk4_in(state, u, d_start, [Still; 3], dt)
+    }
+
+    /// [`Model::rk4`] in `water`, given at the stage times `t, t + dt/2, t + dt`
+    /// (the same value three times for a current held over the step).
+    #[inline(always)]
+    pub fn rk4_in<W: Water<L>>(
+        &self,
+        state: &StateLanes<L>,
+        u: [Pair<L>; 3],
+        d_start: &Pair<L>,
+        water: [W; 3],
+        dt: f64,
+    ) -> (StateLanes<L>, Pair<L>) {
         let [u_start, u_mid, u_end] = u;
+        let [water_start, water_mid, water_end] = water;
         let half = 0.5 * dt;
         let v1 = state.theta_dot;
         let t1 = Trig::new(state.theta[0], state.theta[1]);
-        let bias1 = self.bias(&t1, &v1);
+        let bias1 = self.bias_in(&t1, &v1, &water_start);
         let mw1 = self.mass_matrix(t1.c2);
         let a1 = mw1.solve(&sub(u_start, bias1));
 
         let v2 = add(v1, scale(a1, half));
         let t2 = t1.advanced(v1[0] * half, v1[1] * half);
-        let a2 = self.acceleration(&t2, &v2, &u_mid);
+        let a2 = self.acceleration_in(&t2, &v2, &u_mid, &water_mid);
 
         let v3 = add(v1, scale(a2, half));
         let t3 = t1.advanced(v2[0] * half, v2[1] * half);
-        let a3 = self.acceleration(&t3, &v3, &u_mid);
+        let a3 = self.acceleration_in(&t3, &v3, &u_mid, &water_mid);
 
         let v4 = add(v1, scale(a3, dt));
         let t4 = t1.advanced(v3[0] * dt, v3[1] * dt);
-        let a4 = self.acceleration(&t4, &v4, &u_end);
+        let a4 = self.acceleration_in(&t4, &v4, &u_end, &water_end);
 
         let sixth = dt / 6.0;
         let combine = |k1: Pair<L>, k2: Pair<L>, k3: Pair<L>, k4: Pair<L>| {
@@ -431,6 +487,13 @@ impl Plant {
                 (strip(p.d1), strip(p.d2))
             }
         };
+        // Froude–Krylov plus the added mass of the accelerating water; the
+        // latter goes with the body's own added mass when that is off.
+        let cm_fluid = match p.added_mass {
+            AddedMass::None => 0.0,
+            AddedMass::Paper | AddedMass::Lagrangian => p.cm,
+        };
+        let fluid_inertia = |d: f64| (1.0 + cm_fluid) * p.rho * std::f64::consts::PI * d * d / 4.0;
         let (l1, l2) = (p.l1, p.l2);
         let l2_sq = l2 * l2;
         let l2_cu = l2_sq * l2;
@@ -454,6 +517,9 @@ impl Plant {
                 g12: one(kappa * p.g * p.m2 * lc2 + mp * p.g * l2),
                 l1: one(l1),
                 l2: one(l2),
+                kd1_strip: one(0.5 * p.rho * p.cd * p.d1),
+                kf1: one(fluid_inertia(p.d1)),
+                kf2: one(fluid_inertia(p.d2)),
             },
         })
     }
@@ -568,6 +634,96 @@ impl Plant {
         let u = d.map(|di| lanes(&(tau + di)));
         let (next, x3) = self.model.rk4(&state_lanes(state), u, &lanes(&d[0]), dt);
         (next.get(0), vector(x3))
+    }
+
+    /// Morison drag on the velocity relative to a current of `velocity`
+    /// (m/s, `[x, y]`) (docs/model.md §4.3).
+    pub fn drag_torque_in(
+        &self,
+        trig: &Trig<1>,
+        theta_dot: &Vector2<f64>,
+        velocity: &Vector2<f64>,
+    ) -> Vector2<f64> {
+        vector(
+            self.model
+                .drag_in_current(trig, &lanes(theta_dot), &lanes(velocity)),
+        )
+    }
+
+    /// The push `τf` of a current accelerating at `acceleration` (m/s²),
+    /// as a left-side torque (docs/model.md §4.3).
+    pub fn fluid_inertia_torque(
+        &self,
+        trig: &Trig<1>,
+        acceleration: &Vector2<f64>,
+    ) -> Vector2<f64> {
+        vector(self.model.fluid_inertia(trig, &lanes(acceleration)))
+    }
+
+    /// [`Plant::bias_torque`] in a current: `C θ̇ + cm + τd + τf + G` with the
+    /// drag on the relative velocity (docs/model.md §4.3).
+    pub fn bias_torque_in(
+        &self,
+        theta: &Vector2<f64>,
+        theta_dot: &Vector2<f64>,
+        current: &Current,
+    ) -> Vector2<f64> {
+        let trig = Trig::of(theta[0], theta[1]);
+        vector(
+            self.model
+                .bias_in(&trig, &lanes(theta_dot), &current.flow()),
+        )
+    }
+
+    /// [`Plant::derivative`] in a current.
+    pub fn derivative_in(
+        &self,
+        state: &State,
+        tau: &Vector2<f64>,
+        d: &Vector2<f64>,
+        current: &Current,
+    ) -> State {
+        let trig = Trig::of(state.theta[0], state.theta[1]);
+        State {
+            theta: state.theta_dot,
+            theta_dot: vector(self.model.acceleration_in(
+                &trig,
+                &lanes(&state.theta_dot),
+                &lanes(&(tau + d)),
+                &current.flow(),
+            )),
+        }
+    }
+
+    /// [`Plant::lumped_disturbance`] in a current: what the observers estimate
+    /// includes the current's forces.
+    pub fn lumped_disturbance_in(
+        &self,
+        state: &State,
+        d: &Vector2<f64>,
+        current: &Current,
+    ) -> Vector2<f64> {
+        vector(
+            self.model
+                .lumped_disturbance_in(&state_lanes(state), &lanes(d), &current.flow()),
+        )
+    }
+
+    /// [`Plant::rk4_step`] in a current held over the step.
+    pub fn rk4_step_in(
+        &self,
+        state: &State,
+        tau: &Vector2<f64>,
+        d: &Vector2<f64>,
+        current: &Current,
+        dt: f64,
+    ) -> State {
+        let u = lanes(&(tau + d));
+        let flow = current.flow();
+        let (next, _) = self
+            .model
+            .rk4_in(&state_lanes(state), [u; 3], &lanes(d), [flow; 3], dt);
+        next.get(0)
     }
 }
 
