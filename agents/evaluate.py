@@ -69,6 +69,19 @@ from agents.common import (
 )
 from hydroarm.envs import native_batch
 
+CURRENT: dict[str, Any] = {
+    "kind": "sum",
+    "terms": [
+        {"kind": "constant", "speed": [0.0, 1.0], "direction": [-3.141592653589793, 3.141592653589793]},
+        {"kind": "sines", "count": 1, "amplitude": [0.05, 0.2], "frequency": [0.05, 0.3]},
+        {"kind": "ornstein_uhlenbeck", "sigma": [0.1, 0.1], "tau_c": 2.0},
+    ],
+}
+"""The ``current`` set's water: a steady current of 0–1 m/s from any direction,
+a slow wave-like oscillation of 0.05–0.2 m/s per component and gusts of
+σ = 0.1 m/s with a 2 s correlation time (docs/model.md §4.3); at most
+1 + 0.2 + 0.3 = 1.5 m/s."""
+
 SCENARIO_SETS: dict[str, tuple[str, dict[str, Any]]] = {
     "paper": ("hydroarm/PaperTracking-v0", {}),
     "tracking": ("hydroarm/Tracking-v0", {}),
@@ -79,8 +92,11 @@ SCENARIO_SETS: dict[str, tuple[str, dict[str, Any]]] = {
             "randomize": {"cd": [0.84, 1.56], "cm": [0.7, 1.3], "payload_mass": [0.0, 0.5]},
         },
     ),
+    "current": ("hydroarm/Tracking-v0", {"current": CURRENT}),
 }
-"""name → (environment id, keyword arguments) of each scenario set."""
+"""name → (environment id, keyword arguments) of each scenario set. ``current`` is
+``tracking`` in an ocean current, kept apart from ``hard`` so that the
+``paper``/``tracking``/``hard`` tables stay comparable across versions."""
 
 # Environment keywords that define the scenario, not the agent: a trained run's
 # values of these are replaced by the scenario set's.
@@ -88,6 +104,7 @@ SCENARIO_KEYS = frozenset(
     {
         "reference",
         "disturbance",
+        "current",
         "sensor_noise",
         "plant",
         "nominal",
@@ -337,7 +354,11 @@ def evaluate_reference(
     cfg = json.loads(env.config)
     result = hydroarm.evaluate(
         baseline,
-        scenario={"reference": cfg["reference"], "disturbance": cfg["disturbance"]},
+        scenario={
+            "reference": cfg["reference"],
+            "disturbance": cfg["disturbance"],
+            "current": cfg["current"],
+        },
         dt_ctrl=cfg["dt_ctrl"],
         duration=env.episode_steps * cfg["frame_skip"] * cfg["dt_ctrl"],
         seed=seed,

@@ -48,10 +48,12 @@ def list_baselines() -> list[str]:
 
 
 def scenario_config(scenario: str | Mapping[str, Any]) -> dict[str, Any]:
-    """The scenario (reference + disturbance) as the scenario crate serialises it.
+    """The scenario (reference + disturbance + current) as the scenario crate
+    serialises it.
 
-    ``"paper"`` is ``θd = sin t`` with the paper's disturbance; a mapping is
-    taken as it is (``{"reference": {"kind": ...}, "disturbance": {...}}``).
+    ``"paper"`` is ``θd = sin t`` with the paper's disturbance in still water;
+    a mapping is taken as it is (``{"reference": {"kind": ...},
+    "disturbance": {...}, "current": {...}}``, each part optional).
     """
     if isinstance(scenario, str):
         if scenario != "paper":
@@ -75,8 +77,10 @@ class EvaluationResult:
     """The traces and metrics of one closed-loop run.
 
     ``traces`` maps ``t`` (shape ``(n,)``) and ``theta, theta_dot, theta_d,
-    theta_d_dot, theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau`` (shape
-    ``(n, 2)``) to float64 arrays, one row per control tick, ``t = T`` included.
+    theta_d_dot, theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau,
+    current`` (shape ``(n, 2)``; ``current`` is the water's velocity ``[u_x,
+    u_y]`` in m/s) to float64 arrays, one row per control tick, ``t = T``
+    included.
     """
 
     def __init__(self, baseline: str, native: _native.Evaluation) -> None:
@@ -124,6 +128,7 @@ def evaluate(
     n_sub: int = 1,
     initial_state: Sequence[float] | None = None,
     continuous_disturbance: bool = False,
+    current: Mapping[str, Any] | None = None,
     **options: Any,
 ) -> EvaluationResult:
     """Runs the baseline ``config`` closed loop and records every control tick.
@@ -143,6 +148,11 @@ def evaluate(
         continuous_disturbance: evaluate the disturbance at the RK4 stage times
             instead of holding it over each control period (smooth
             disturbances only: none, paper, sines, bias).
+        current: the ocean current, a generator tagged by ``"kind"``
+            (``"none"``, ``"constant"``, ``"sines"``, ``"ornstein_uhlenbeck"``,
+            ``"sum"``; docs/model.md §4.3), drawn from ``seed``; it replaces the
+            scenario mapping's ``"current"``. Default: the scenario's (still
+            water for ``"paper"``).
         **options: baseline options: ``velocity`` (``"xhat1_dot"`` or
             ``"xhat2"``), ``observer_params``, ``law_params``, ``limiter``
             (mappings of their fields).
@@ -156,8 +166,11 @@ def evaluate(
         raise _native.ConfigError(
             f"unknown option {unknown[0]!r}; expected one of {', '.join(_BASELINE_OPTIONS)}"
         )
+    scenario_patch = scenario_config(scenario)
+    if current is not None:
+        scenario_patch["current"] = dict(current)
     patch: dict[str, Any] = {
-        "scenario": scenario_config(scenario),
+        "scenario": scenario_patch,
         "dt_ctrl": dt_ctrl,
         "duration": duration,
         "seed": seed,

@@ -121,7 +121,7 @@ fn main() {
         let scenarios: Vec<Scenario> = (0..L)
             .map(|_| Scenario::new(&config, 100.0, &mut rng).unwrap())
             .collect();
-        let settings = LoopSettings::new(1e-4, 1, 0.0, false, &scenarios[0].disturbance).unwrap();
+        let settings = LoopSettings::new(1e-4, 1, 0.0, false, &scenarios[0]).unwrap();
         let rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
         let fresh = || Parts {
             model: &model,

@@ -5,7 +5,7 @@ use hydroarm_control::{
     BaselineConfig, LimiterParams, ObserverParams, SlidingModeParams, Velocity,
 };
 use hydroarm_plant::PlantParams;
-use hydroarm_scenario::{DisturbanceConfig, ReferenceConfig, ScenarioConfig};
+use hydroarm_scenario::{CurrentConfig, DisturbanceConfig, ReferenceConfig, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, check_in, invalid, Result};
@@ -242,6 +242,8 @@ pub struct EnvConfig {
     pub reference: ReferenceConfig,
     /// The disturbance generator.
     pub disturbance: DisturbanceConfig,
+    /// The ocean current (docs/model.md §4.3); still water by default.
+    pub current: CurrentConfig,
     /// Standard deviation of the sensor noise on θ (rad).
     pub sensor_noise: f64,
     /// Evaluate the disturbance at the RK4 stage times instead of holding it
@@ -290,6 +292,7 @@ impl Default for EnvConfig {
             velocity: Velocity::default(),
             reference: scenario.reference,
             disturbance: scenario.disturbance,
+            current: scenario.current,
             sensor_noise: 0.0,
             continuous_disturbance: false,
             plant: PlantParams::default(),
@@ -355,6 +358,7 @@ impl EnvConfig {
         ScenarioConfig {
             reference: self.reference.clone(),
             disturbance: self.disturbance.clone(),
+            current: self.current.clone(),
         }
     }
 

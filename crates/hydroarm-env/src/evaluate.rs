@@ -9,6 +9,7 @@ use hydroarm_control::{Baseline, BaselineConfig};
 use hydroarm_numerics::Mask;
 use hydroarm_plant::{Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, invalid, Result};
@@ -99,12 +100,13 @@ pub struct Traces {
     /// `t_k` (s).
     pub t: Vec<f64>,
     /// Per-tick vectors, by name: `theta, theta_dot, theta_d, theta_d_dot,
-    /// theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau`.
+    /// theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau, current`
+    /// (`current` is the water's velocity `u_c = [u_x, u_y]`, m/s).
     pub columns: Vec<(&'static str, Vec<f64>)>,
 }
 
 /// Names of the vector traces, in [`Traces::columns`] order.
-pub const TRACE_NAMES: [&str; 12] = [
+pub const TRACE_NAMES: [&str; 13] = [
     "theta",
     "theta_dot",
     "theta_d",
@@ -117,6 +119,7 @@ pub const TRACE_NAMES: [&str; 12] = [
     "d",
     "tau_w",
     "tau",
+    "current",
 ];
 
 impl Traces {
@@ -155,6 +158,7 @@ impl Traces {
             r.d,
             r.tau_w,
             r.tau,
+            Vector2::from(r.current.velocity),
         ];
         let k = 2 * (self.t.len() - 1);
         for ((_, column), v) in self.columns.iter_mut().zip(values) {
@@ -235,7 +239,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         config.n_sub,
         config.sensor_noise,
         config.continuous_disturbance,
-        &scenario.disturbance,
+        &scenario,
     )?;
     let ticks = config.ticks();
     let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl);

@@ -20,8 +20,8 @@
 
 use hydroarm_control::{Baseline, CommandLanes, ObserverLanes, ObserverState};
 use hydroarm_numerics::{Lanes, Mask, Pair};
-use hydroarm_plant::{Model, State, StateLanes};
-use hydroarm_scenario::{Disturbance, RefSample, Scenario, ScenarioRng};
+use hydroarm_plant::{Current, Flow, Model, State, StateLanes};
+use hydroarm_scenario::{CurrentSignal, RefSample, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -161,27 +161,38 @@ pub struct LoopSettings {
     pub n_sub: u32,
     /// Standard deviation of the sensor noise on θ (rad); 0 for none.
     pub sensor_noise: f64,
-    /// Evaluate the disturbance at the RK4 stage times instead of holding
-    /// `d_w(t_k)` over the control period (smooth disturbances only).
+    /// Evaluate the disturbance (and the current) at the RK4 stage times
+    /// instead of holding `d_w(t_k)` over the control period (smooth
+    /// disturbances only).
     pub continuous_disturbance: bool,
+    /// Whether the water moves: the scenario has a current, which the plant
+    /// then feels (docs/model.md §4.3). Still water runs the paper's kernel.
+    pub current: bool,
 }
 
 impl LoopSettings {
-    /// Settings for a loop driven by `disturbance`; a continuous disturbance
-    /// must be smooth (it has no stage values otherwise).
+    /// Settings for a loop driven by `scenario`; a continuous disturbance
+    /// and current must be smooth (they have no stage values otherwise).
     pub fn new(
         dt_ctrl: f64,
         n_sub: u32,
         sensor_noise: f64,
         continuous_disturbance: bool,
-        disturbance: &Disturbance,
+        scenario: &Scenario,
     ) -> Result<Self> {
         check_loop_fields(dt_ctrl, n_sub, sensor_noise)?;
-        if continuous_disturbance && !disturbance.is_smooth() {
+        if continuous_disturbance && !scenario.disturbance.is_smooth() {
             return Err(invalid(
                 "continuous_disturbance",
                 true,
                 "needs a smooth disturbance (none, paper, sines, bias or sums of them)",
+            ));
+        }
+        if continuous_disturbance && !scenario.current.is_smooth() {
+            return Err(invalid(
+                "continuous_disturbance",
+                true,
+                "needs a smooth current (none, constant, sines or sums of them)",
             ));
         }
         Ok(Self {
@@ -189,6 +200,7 @@ impl LoopSettings {
             n_sub,
             sensor_noise,
             continuous_disturbance,
+            current: !matches!(scenario.current, CurrentSignal::Still),
         })
     }
 }
@@ -230,6 +242,8 @@ pub struct TickRecord {
     pub x3: Vector2<f64>,
     /// External disturbance `d_w(t_k)`.
     pub d: Vector2<f64>,
+    /// The current `u_c(t_k)` and its rate (zero in still water).
+    pub current: Current,
     /// The baseline law's `τw`.
     pub tau_w_baseline: Vector2<f64>,
     /// The commanded `τw` after the residual or direct action.
@@ -255,6 +269,8 @@ pub struct BlockRecord<const L: usize> {
     pub x3: Pair<L>,
     /// External disturbance `d_w(t_k)`.
     pub d: Pair<L>,
+    /// The current `u_c(t_k)` and its rate (zero in still water).
+    pub flow: Flow<L>,
     /// The baseline law's `τw`.
     pub tau_w_baseline: Pair<L>,
     /// The commanded `τw`.
@@ -263,6 +279,19 @@ pub struct BlockRecord<const L: usize> {
     pub tau: Pair<L>,
     /// Lanes whose plant and observer stayed finite.
     pub finite: Mask<L>,
+}
+
+/// Writes a current's sample into lane `l`.
+#[inline(always)]
+fn set_flow<const L: usize>(
+    flow: &mut Flow<L>,
+    l: usize,
+    sample: hydroarm_scenario::CurrentSample,
+) {
+    for j in 0..2 {
+        flow.velocity[j].0[l] = sample.velocity[j];
+        flow.acceleration[j].0[l] = sample.acceleration[j];
+    }
 }
 
 fn vector<const L: usize>(p: &Pair<L>, l: usize) -> Vector2<f64> {
@@ -285,6 +314,10 @@ impl<const L: usize> BlockRecord<L> {
             xhat: self.xhat.get(l),
             x3: v(&self.x3),
             d: v(&self.d),
+            current: Current {
+                velocity: v(&self.flow.velocity).into(),
+                acceleration: v(&self.flow.acceleration).into(),
+            },
             tau_w_baseline: v(&self.tau_w_baseline),
             tau_w: v(&self.tau_w),
             tau: v(&self.tau),
@@ -321,6 +354,7 @@ fn control<const L: usize>(
     let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
     let mut reference = [[Lanes::splat(0.0); 2]; 3];
     let mut d = [Lanes::splat(0.0); 2];
+    let mut flow = Flow::default();
     for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
         if !alive.0[l] {
             continue;
@@ -332,6 +366,9 @@ fn control<const L: usize>(
             reference[1][j].0[l] = r.theta_d_dot[j];
             reference[2][j].0[l] = r.theta_d_ddot[j];
             d[j].0[l] = dl[j];
+        }
+        if settings.current {
+            set_flow(&mut flow, l, scenario.sample_current(t.0[l]));
         }
     }
     let command = baseline.command_lanes(&block.xhat, &block.y, &reference);
@@ -352,6 +389,7 @@ fn control<const L: usize>(
         xhat: block.xhat,
         x3: [Lanes::splat(0.0); 2],
         d,
+        flow,
         tau_w_baseline: command.tau_w,
         tau_w,
         tau,
@@ -385,29 +423,35 @@ pub fn tick<const L: usize>(
     let h = settings.dt_ctrl / settings.n_sub as f64;
     let mut next = block.state;
     for j in 0..settings.n_sub {
-        let u = |d: &Pair<L>| [tau[0] + d[0], tau[1] + d[1]];
-        let (stepped, x3) = if settings.continuous_disturbance {
-            let mut stages = [[Lanes::splat(0.0); 2]; 3];
+        // `d_w` (and the current) at the stage times t, t + h/2, t + h: the
+        // tick's values held, or sampled there when declared continuous.
+        let mut stages = [record.d; 3];
+        let mut flows = [record.flow; 3];
+        if settings.continuous_disturbance {
             for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
                 if !alive.0[l] {
                     continue;
                 }
                 let t0 = record.t.0[l] + j as f64 * h;
-                let start = if j == 0 {
-                    vector(&record.d, l)
-                } else {
-                    scenario.sample_disturbance(t0)
-                };
-                let mid = scenario.sample_disturbance(t0 + 0.5 * h);
-                let end = scenario.sample_disturbance(t0 + h);
-                for (stage, v) in stages.iter_mut().zip([start, mid, end]) {
+                let times = [t0, t0 + 0.5 * h, t0 + h];
+                for (k, (stage, flow)) in stages.iter_mut().zip(&mut flows).enumerate() {
+                    if k == 0 && j == 0 {
+                        continue;
+                    }
+                    let v = scenario.sample_disturbance(times[k]);
                     stage[0].0[l] = v[0];
                     stage[1].0[l] = v[1];
+                    if settings.current {
+                        set_flow(flow, l, scenario.sample_current(times[k]));
+                    }
                 }
             }
-            model.rk4(&next, stages.map(|d| u(&d)), &stages[0], h)
+        }
+        let inputs = stages.map(|d| [tau[0] + d[0], tau[1] + d[1]]);
+        let (stepped, x3) = if settings.current {
+            model.rk4_in(&next, inputs, &stages[0], flows, h)
         } else {
-            model.rk4(&next, [u(&record.d); 3], &record.d, h)
+            model.rk4(&next, inputs, &stages[0], h)
         };
         next = stepped;
         if j == 0 {
@@ -460,6 +504,10 @@ pub fn final_record(
         Mask::splat(true),
         block,
     );
-    let x3 = model.lumped_disturbance(&record.state, &record.d);
+    let x3 = if settings.current {
+        model.lumped_disturbance_in(&record.state, &record.d, &record.flow)
+    } else {
+        model.lumped_disturbance(&record.state, &record.d)
+    };
     BlockRecord { x3, ..record }.lane(0)
 }

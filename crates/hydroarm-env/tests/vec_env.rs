@@ -8,7 +8,7 @@ use hydroarm_env::{
     evaluate, Autoreset, Buffers, Control, Divergence, EnvConfig, EvaluateConfig, InstructionSet,
     Randomization, VecEnv,
 };
-use hydroarm_scenario::DisturbanceConfig;
+use hydroarm_scenario::{CurrentConfig, DisturbanceConfig};
 
 fn rollout(config: &EnvConfig, n: usize, steps: usize, seed: u64) -> Vec<(Vec<f32>, Vec<f64>)> {
     let mut env = VecEnv::new(config.clone(), n).unwrap();
@@ -199,6 +199,7 @@ fn assert_zero_residual_matches_evaluate(config: EnvConfig, baseline: BaselineCo
     env.reset(Some(0), None, None, buf.outputs()).unwrap();
     let eval = evaluate(&EvaluateConfig {
         baseline,
+        scenario: config.scenario(),
         duration: config.duration,
         seed: 0,
         ..Default::default()
@@ -708,4 +709,96 @@ fn snapshots_of_another_configuration_or_garbage_are_refused_untouched() {
         "{err}"
     );
     assert!(env.snapshot(2).is_err());
+}
+
+/// A steady current, gusts and a wave, every part drawn per episode.
+fn current() -> CurrentConfig {
+    serde_json::from_str(
+        r#"{"kind": "sum", "terms": [
+            {"kind": "constant", "speed": [0.5, 1.0]},
+            {"kind": "ornstein_uhlenbeck", "sigma": [0.1, 0.1], "tau_c": 1.0},
+            {"kind": "sines", "count": 1, "amplitude": [0.05, 0.1], "frequency": [0.2, 0.5]}
+        ]}"#,
+    )
+    .unwrap()
+}
+
+#[test]
+fn in_a_current_zero_residual_still_reproduces_evaluate() {
+    let config = EnvConfig {
+        duration: 0.5,
+        frame_skip: 50,
+        current: current(),
+        ..EnvConfig::paper(Control::Residual)
+    };
+    assert_zero_residual_matches_evaluate(config.clone(), BaselineConfig::default());
+    // The current reaches the plant: the same episode in still water differs.
+    let still = rollout(
+        &EnvConfig {
+            current: CurrentConfig::default(),
+            ..config.clone()
+        },
+        1,
+        5,
+        0,
+    );
+    assert_ne!(rollout(&config, 1, 5, 0), still);
+}
+
+#[test]
+fn in_a_current_every_thread_count_and_instruction_set_gives_the_same_bits() {
+    let config = EnvConfig {
+        current: current(),
+        ..varied(Control::Residual)
+    };
+    let run = |num_threads, instruction_set| {
+        rollout(
+            &EnvConfig {
+                num_threads,
+                instruction_set,
+                ..config.clone()
+            },
+            19,
+            10,
+            7,
+        )
+    };
+    let reference = run(1, InstructionSet::Baseline);
+    assert_eq!(reference, run(2, InstructionSet::Baseline));
+    for isa in InstructionSet::ALL.into_iter().filter(|i| i.is_supported()) {
+        assert_eq!(reference, run(2, isa), "{isa:?}");
+    }
+}
+
+#[test]
+fn a_current_too_fast_or_not_smooth_enough_is_refused() {
+    let fast: CurrentConfig =
+        serde_json::from_str(r#"{"kind": "constant", "speed": [1, 3]}"#).unwrap();
+    let err = VecEnv::new(
+        EnvConfig {
+            current: fast,
+            ..EnvConfig::default()
+        },
+        1,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        err.contains("`current.speed[1]`") && err.contains('3'),
+        "{err}"
+    );
+    let gusts: CurrentConfig =
+        serde_json::from_str(r#"{"kind": "ornstein_uhlenbeck", "sigma": [0.1, 0.1]}"#).unwrap();
+    let config = EnvConfig {
+        current: gusts,
+        continuous_disturbance: true,
+        disturbance: DisturbanceConfig::Paper {},
+        ..EnvConfig::default()
+    };
+    let err = VecEnv::new(config, 1).err().unwrap().to_string();
+    assert!(
+        err.contains("continuous_disturbance") && err.contains("smooth current"),
+        "{err}"
+    );
 }

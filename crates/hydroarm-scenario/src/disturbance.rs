@@ -345,7 +345,7 @@ pub struct OrnsteinUhlenbeck {
 
 impl OrnsteinUhlenbeck {
     /// Starts at time 0 from the stationary law `N(0, σ²)`.
-    fn new(c: &OrnsteinUhlenbeckConfig, mut rng: ScenarioRng) -> Self {
+    pub(crate) fn new(c: &OrnsteinUhlenbeckConfig, mut rng: ScenarioRng) -> Self {
         let sigma = Vector2::from(c.sigma);
         let xi: [f64; 2] = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
         Self {
@@ -382,6 +382,14 @@ impl OrnsteinUhlenbeck {
         self.x = self.x * self.decay + self.diffusion.component_mul(&Vector2::from(xi));
         self.t = t;
         self.x
+    }
+}
+
+impl OrnsteinUhlenbeck {
+    /// The drift `−x/τc` at the present value: the mean rate of change given it.
+    #[inline]
+    pub fn drift(&self) -> Vector2<f64> {
+        -self.x / self.tau_c
     }
 }
 

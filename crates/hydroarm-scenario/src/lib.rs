@@ -26,6 +26,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod current;
 mod disturbance;
 mod error;
 mod quintic;
@@ -36,6 +37,9 @@ mod sample;
 mod scenario;
 mod sines;
 
+pub use current::{
+    ConstantCurrentConfig, CurrentConfig, CurrentSample, CurrentSignal, MAX_CURRENT,
+};
 pub use disturbance::{
     BiasConfig, Disturbance, DisturbanceConfig, Impulses, ImpulsesConfig, OrnsteinUhlenbeck,
     OrnsteinUhlenbeckConfig, SinesConfig,

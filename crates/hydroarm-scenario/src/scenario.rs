@@ -3,6 +3,7 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
+use crate::current::{CurrentConfig, CurrentSample, CurrentSignal};
 use crate::disturbance::{
     Disturbance, DisturbanceConfig, ImpulsesConfig, OrnsteinUhlenbeckConfig, SinesConfig,
 };
@@ -21,6 +22,8 @@ pub struct ScenarioConfig {
     pub reference: ReferenceConfig,
     /// The disturbance torque `d_w(t)`.
     pub disturbance: DisturbanceConfig,
+    /// The ocean current `u_c(t)`; still water by default.
+    pub current: CurrentConfig,
 }
 
 impl Default for ScenarioConfig {
@@ -36,6 +39,7 @@ impl ScenarioConfig {
         Self {
             reference: ReferenceConfig::Paper {},
             disturbance: DisturbanceConfig::Paper {},
+            current: CurrentConfig::default(),
         }
     }
 
@@ -68,14 +72,16 @@ impl ScenarioConfig {
                     }),
                 ],
             },
+            current: CurrentConfig::default(),
         }
     }
 
-    /// Checks both parts; errors name the field as `reference.…` or
-    /// `disturbance.…`.
+    /// Checks every part; errors name the field as `reference.…`,
+    /// `disturbance.…` or `current.…`.
     pub fn validate(&self) -> Result<()> {
         self.reference.validate_at("reference")?;
-        self.disturbance.validate_at("disturbance")
+        self.disturbance.validate_at("disturbance")?;
+        self.current.validate_at("current")
     }
 }
 
@@ -87,22 +93,38 @@ pub struct Scenario {
     pub reference: Reference,
     /// The disturbance torque.
     pub disturbance: Disturbance,
+    /// The ocean current.
+    pub current: CurrentSignal,
 }
 
 impl Scenario {
     /// Validates `config` and draws a scenario over `[0, duration]` s.
     ///
-    /// The reference and the disturbance each draw from their own generator
-    /// derived from `rng` (in that order), so changing one part of the config
-    /// does not change the realisation of the other.
+    /// The reference, the disturbance and the current each draw from their
+    /// own generator derived from `rng` (in that order), so changing one part
+    /// of the config does not change the realisation of the others. Still
+    /// water draws nothing, so a config without a current gives the same
+    /// scenarios as before currents existed.
     pub fn new(config: &ScenarioConfig, duration: f64, rng: &mut ScenarioRng) -> Result<Self> {
         config.validate()?;
         let mut reference_rng = child_rng(rng);
         let mut disturbance_rng = child_rng(rng);
+        let current = if config.current.is_none() {
+            CurrentSignal::Still
+        } else {
+            config.current.build(&mut child_rng(rng))
+        };
         Ok(Self {
             reference: config.reference.build(duration, &mut reference_rng)?,
             disturbance: config.disturbance.build(duration, &mut disturbance_rng)?,
+            current,
         })
+    }
+
+    /// The current's velocity and rate at `t` (non-decreasing from call to call).
+    #[inline]
+    pub fn sample_current(&mut self, t: f64) -> CurrentSample {
+        self.current.sample(t)
     }
 
     /// `θd`, `θ̇d`, `θ̈d` at `t`.

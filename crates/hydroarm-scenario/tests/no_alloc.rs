@@ -67,6 +67,11 @@ fn sampling_does_not_allocate() {
         let config = ScenarioConfig {
             reference,
             disturbance: disturbance.clone(),
+            current: serde_json::from_str(
+                r#"{"kind": "sum", "terms": [{"kind": "constant"}, {"kind": "sines", "count": 1, "amplitude": [0, 0.3]},
+                    {"kind": "ornstein_uhlenbeck", "sigma": [0.1, 0.1]}]}"#,
+            )
+            .unwrap(),
         };
         let built = allocations();
         let mut scenario = Scenario::new(&config, 10.0, &mut stream_rng(1, 2)).unwrap();
@@ -77,7 +82,9 @@ fn sampling_does_not_allocate() {
             let t = i as f64 * 1e-3;
             let r = scenario.sample_reference(t);
             let d = scenario.sample_disturbance(t);
+            let u = scenario.sample_current(t);
             acc += r.theta_d[0] + r.theta_d_dot[1] + r.theta_d_ddot[0] + d[1];
+            acc += u.velocity[0] + u.acceleration[1];
         }
         assert!(acc.is_finite());
         assert_eq!(allocations(), before, "{config:?}");

@@ -57,6 +57,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     velocity: Literal["xhat1_dot", "xhat2"]
     reference: Mapping[str, Any]
     disturbance: Mapping[str, Any]
+    current: Mapping[str, Any]
     sensor_noise: float
     continuous_disturbance: bool
     plant: PlantParams | Mapping[str, Any]

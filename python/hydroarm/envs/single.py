@@ -171,8 +171,11 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``varpi``) and ``limiter`` (``mu``, ``phi_max``), each merged into the
       paper's values; ``velocity`` (``"xhat1_dot"`` or ``"xhat2"``).
     * ``reference``, ``disturbance``: the scenario generators (tagged by
-      ``"kind"``); ``sensor_noise`` (rad); ``continuous_disturbance``
-      (evaluate a smooth disturbance at the RK4 stage times, default False).
+      ``"kind"``); ``current``: the ocean current (``"none"``, the default,
+      ``"constant"``, ``"sines"``, ``"ornstein_uhlenbeck"`` or ``"sum"``, in
+      m/s; drawn per episode, docs/model.md §4.3); ``sensor_noise`` (rad);
+      ``continuous_disturbance`` (evaluate a smooth disturbance and current
+      at the RK4 stage times, default False).
     * ``plant`` (the true plant), ``nominal`` (the controller's model),
       ``randomize`` (per-episode ranges of ``cd, cm, payload_mass, m1, m2, rho``),
       ``initial_state`` (``relative_to_reference``, ``theta``, ``theta_dot``).

@@ -96,7 +96,7 @@ pub struct EnvSnapshot {
 /// The first bytes of a serialised [`EnvSnapshot`].
 const SNAPSHOT_MAGIC: [u8; 4] = *b"HYAS";
 /// The layout version of [`EnvSnapshot`]; restoring another is an error.
-const SNAPSHOT_FORMAT: u32 = 1;
+const SNAPSHOT_FORMAT: u32 = 2;
 
 impl EnvSnapshot {
     /// The snapshot as bytes (postcard), for pickling and files.
@@ -167,7 +167,7 @@ impl VecEnv {
             config.n_sub,
             config.sensor_noise,
             config.continuous_disturbance,
-            &placeholder.disturbance,
+            &placeholder,
         )?;
         let threads = match config.num_threads {
             0 => threads::automatic(num_envs, config.frame_skip as usize),
