@@ -16,6 +16,7 @@
 
 mod drag;
 mod error;
+mod jacobian;
 mod model;
 mod params;
 mod trig;
@@ -23,6 +24,7 @@ mod water;
 
 pub use drag::{signed_square_moments, signed_square_moments_lanes};
 pub use error::{PlantError, Result};
+pub use jacobian::{abs_moments, Jacobians};
 pub use model::{solve_symmetric, Model, Plant, State, StateLanes, Sym};
 pub use nalgebra::{Matrix2, Vector2};
 pub use params::{AddedMass, PlantParams};

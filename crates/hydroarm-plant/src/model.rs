@@ -170,24 +170,24 @@ fn scale<const L: usize>(a: Pair<L>, k: f64) -> Pair<L> {
 /// [`Model::gather`] packs several plants into a batch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Model<const L: usize> {
-    added_mass: AddedMass,
+    pub(crate) added_mass: AddedMass,
     // Mw11 = w11 + w11c c2 + w11cc c2², Mw12 = w12 + w12c c2, Mw22 = w22.
     w11: Lanes<L>,
-    w11c: Lanes<L>,
-    w11cc: Lanes<L>,
+    pub(crate) w11c: Lanes<L>,
+    pub(crate) w11cc: Lanes<L>,
     w12: Lanes<L>,
-    w12c: Lanes<L>,
+    pub(crate) w12c: Lanes<L>,
     w22: Lanes<L>,
     // h = −hc sin θ2 (rigid Coriolis coefficient, payload included).
-    hc: Lanes<L>,
+    pub(crate) hc: Lanes<L>,
     // Added-mass strip coefficient of link 2, ca2 = Cm ρ π D2² / 4 (0 if off).
-    ca2: Lanes<L>,
+    pub(crate) ca2: Lanes<L>,
     // Drag: link 1 term kd1 |θ̇1| θ̇1, link 2 prefactor kd2 = ½ ρ Cd D2.
     kd1: Lanes<L>,
     pub(crate) kd2: Lanes<L>,
     // Gravity: G1 = g1 cos θ1 + g12 cos(θ1+θ2), G2 = g12 cos(θ1+θ2).
-    g1: Lanes<L>,
-    g12: Lanes<L>,
+    pub(crate) g1: Lanes<L>,
+    pub(crate) g12: Lanes<L>,
     pub(crate) l1: Lanes<L>,
     pub(crate) l2: Lanes<L>,
     // In a current (docs/model.md §4.3): link 1's drag prefactor ½ ρ Cd D1,
