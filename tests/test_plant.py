@@ -358,3 +358,119 @@ def test_golden_cases_cover_changed_parameters() -> None:
     cases = _golden_cases()
     assert set(cases[1]["params"]) >= {"cd", "cm"}
     assert cases[11]["params"]["added_mass"] == "none" and "payload_mass" in cases[11]["params"]
+
+
+# --- currents and Jacobians ---------------------------------------------------
+
+CURRENT = {"velocity": [0.6, -0.3], "acceleration": [1.5, 2.0]}
+
+
+def _central(f: Any, z: np.ndarray, h: float) -> np.ndarray:
+    """Central differences of ``f`` at ``z`` with step ``h · max(1, |z_j|)``."""
+    columns = []
+    for j in range(z.size):
+        step = np.zeros_like(z)
+        step[j] = h * max(1.0, abs(z[j]))
+        columns.append((f(z + step) - f(z - step)) / (2.0 * step[j]))
+    return np.stack(columns, axis=1)
+
+
+def test_current_changes_the_water_terms_and_still_water_is_none(plant: Plant) -> None:
+    theta, rates = STATE[:2], STATE[2:]
+    still = plant.bias_torque(theta, rates)
+    np.testing.assert_array_equal(plant.bias_torque(theta, rates, current=None), still)
+    np.testing.assert_allclose(plant.bias_torque(theta, rates, [0.0, 0.0]), still, rtol=1e-13)
+    assert np.max(np.abs(plant.bias_torque(theta, rates, CURRENT) - still)) > 1e-2
+    for out in (
+        plant.derivative(STATE, TAU, D, current=CURRENT),
+        plant.rk4_step(STATE, TAU, D, 1e-3, current=CURRENT),
+        plant.lumped_disturbance(STATE, D, current=CURRENT),
+    ):
+        assert out.dtype == np.float64 and np.all(np.isfinite(out))
+
+
+def test_steady_current_is_a_velocity(plant: Plant) -> None:
+    steady = {"velocity": [0.6, -0.3]}
+    np.testing.assert_array_equal(
+        plant.derivative(STATE, TAU, D, current=[0.6, -0.3]),
+        plant.derivative(STATE, TAU, D, current=steady),
+    )
+    np.testing.assert_array_equal(
+        plant.derivative(STATE, TAU, D, current=steady),
+        plant.derivative(STATE, TAU, D, current={**steady, "acceleration": [0.0, 0.0]}),
+    )
+
+
+def test_equation_of_motion_in_a_current(plant: Plant) -> None:
+    theta, theta_dot = STATE[:2], STATE[2:]
+    accel = plant.derivative(STATE, TAU, D, current=CURRENT)[2:]
+    lhs = plant.mass_matrix(theta) @ accel + plant.bias_torque(theta, theta_dot, current=CURRENT)
+    np.testing.assert_allclose(lhs, TAU + D, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("current", "match"),
+    [
+        ([math.nan, 0.0], r"invalid current `velocity` = \[nan, 0\.0\]: must be finite"),
+        ({"acceleration": [0.0, math.inf]}, r"`acceleration` = \[0\.0, inf\]: must be finite"),
+        ([2.0, 0.5], r"`velocity` = \[2\.0, 0\.5\]: its speed 2\.06\d* m/s is above .* 2\.0 m/s"),
+        ({"speed": 1.0}, r"unknown current field `speed`; the fields are velocity, acceleration"),
+    ],
+)
+def test_invalid_current_raises_config_error(plant: Plant, current: Any, match: str) -> None:
+    for call in (
+        lambda: plant.derivative(STATE, TAU, D, current=current),
+        lambda: plant.bias_torque(STATE[:2], STATE[2:], current=current),
+        lambda: plant.jacobian(STATE, TAU, current=current),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            call()
+
+
+def test_current_of_wrong_shape_names_the_field(plant: Plant) -> None:
+    with pytest.raises(ValueError, match=r"current velocity must have shape \(2,\)"):
+        plant.derivative(STATE, TAU, D, current=[1.0, 0.0, 0.0])
+
+
+def test_jacobian_shapes_and_blocks(plant: Plant) -> None:
+    for a, b in (
+        plant.jacobian(STATE, TAU, D, CURRENT),
+        plant.step_jacobian(STATE, TAU, D, CURRENT, dt=1e-2),
+    ):
+        assert a.shape == (4, 4) and b.shape == (4, 2)
+        assert a.dtype == np.float64 and b.dtype == np.float64
+    a, b = plant.jacobian(STATE, TAU)
+    np.testing.assert_array_equal(a[:2, 2:], np.eye(2))
+    np.testing.assert_array_equal(a[:2, :2], np.zeros((2, 2)))
+    np.testing.assert_array_equal(b[:2], np.zeros((2, 2)))
+    np.testing.assert_allclose(b[2:], np.linalg.inv(plant.mass_matrix(STATE[:2])), rtol=1e-13)
+    # d defaults to zero.
+    np.testing.assert_array_equal(
+        plant.jacobian(STATE, TAU)[0], plant.jacobian(STATE, TAU, D * 0)[0]
+    )
+
+
+def test_jacobian_matches_finite_differences(plant: Plant) -> None:
+    z = np.concatenate([STATE, TAU])
+    f = lambda z: plant.derivative(z[:4], z[4:], D, current=CURRENT)  # noqa: E731
+    want = _central(f, z, 1e-6)
+    a, b = plant.jacobian(STATE, TAU, D, CURRENT)
+    got = np.concatenate([a, b], axis=1)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.max(np.abs(want)))
+
+
+def test_step_jacobian_matches_finite_differences(plant: Plant) -> None:
+    dt = 1e-2
+    z = np.concatenate([STATE, TAU])
+    f = lambda z: plant.rk4_step(z[:4], z[4:], D, dt, current=CURRENT)  # noqa: E731
+    want = _central(f, z, 1e-5)
+    a, b = plant.step_jacobian(STATE, TAU, D, CURRENT, dt=dt)
+    np.testing.assert_allclose(a, want[:, :4], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(b, want[:, 4:], rtol=1e-5, atol=1e-9)
+
+
+def test_step_jacobian_needs_a_positive_dt(plant: Plant) -> None:
+    with pytest.raises(ValueError, match="dt must be finite and > 0"):
+        plant.step_jacobian(STATE, TAU, dt=0.0)
+    with pytest.raises(TypeError):
+        plant.step_jacobian(STATE, TAU)  # type: ignore[call-arg]

@@ -29,6 +29,9 @@ __all__ = [
 __version__: str
 
 _AddedMass = Literal["paper", "lagrangian", "none"]
+# A uniform current: {"velocity": [ux, uy], "acceleration": [ax, ay]} (m/s,
+# m/s²; either key may be left out) or the velocity of a steady current.
+_Current = dict[str, ArrayLike] | ArrayLike
 
 class HydroarmError(Exception):
     """Base class of the errors hydroarm raises."""
@@ -114,12 +117,39 @@ class Plant:
     @property
     def params(self) -> PlantParams: ...
     def mass_matrix(self, theta: ArrayLike) -> NDArray[np.float64]: ...
-    def bias_torque(self, theta: ArrayLike, theta_dot: ArrayLike) -> NDArray[np.float64]: ...
-    def derivative(self, state: ArrayLike, tau: ArrayLike, d: ArrayLike) -> NDArray[np.float64]: ...
-    def rk4_step(
-        self, state: ArrayLike, tau: ArrayLike, d: ArrayLike, dt: float
+    def bias_torque(
+        self, theta: ArrayLike, theta_dot: ArrayLike, current: _Current | None = None
     ) -> NDArray[np.float64]: ...
-    def lumped_disturbance(self, state: ArrayLike, d: ArrayLike) -> NDArray[np.float64]: ...
+    def derivative(
+        self, state: ArrayLike, tau: ArrayLike, d: ArrayLike, current: _Current | None = None
+    ) -> NDArray[np.float64]: ...
+    def rk4_step(
+        self,
+        state: ArrayLike,
+        tau: ArrayLike,
+        d: ArrayLike,
+        dt: float,
+        current: _Current | None = None,
+    ) -> NDArray[np.float64]: ...
+    def lumped_disturbance(
+        self, state: ArrayLike, d: ArrayLike, current: _Current | None = None
+    ) -> NDArray[np.float64]: ...
+    def jacobian(
+        self,
+        state: ArrayLike,
+        tau: ArrayLike,
+        d: ArrayLike | None = None,
+        current: _Current | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def step_jacobian(
+        self,
+        state: ArrayLike,
+        tau: ArrayLike,
+        d: ArrayLike | None = None,
+        current: _Current | None = None,
+        *,
+        dt: float,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
     def __getnewargs__(self) -> tuple[PlantParams]: ...
 
 @final

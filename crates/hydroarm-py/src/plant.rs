@@ -3,13 +3,15 @@
 //! Arrays in and out are float64; the state is `[θ1, θ2, θ̇1, θ̇2]`, torques
 //! and disturbances are `[joint 1, joint 2]` in N·m.
 
-use hydroarm_plant::{AddedMass, Matrix2, Plant, PlantParams, State, Vector2};
-use numpy::ndarray::arr2;
-use numpy::{IntoPyArray, PyArray1, PyArray2};
+use hydroarm_plant::{
+    AddedMass, Current, Jacobians, Matrix2, Plant, PlantParams, State, Vector2, MAX_CURRENT_SPEED,
+};
+use numpy::ndarray::{arr2, Array2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-use crate::convert::{check_positive, py_float, read_vector};
+use crate::convert::{as_f64_array, check_positive, check_shape, py_float, read_vector};
 use crate::errors::{config_error, NativeError};
 
 /// The `added_mass` options, in the order the docs list them.
@@ -265,6 +267,80 @@ fn vector<'py, const N: usize>(py: Python<'py>, v: [f64; N]) -> Bound<'py, PyArr
     PyArray1::from_slice(py, &v)
 }
 
+/// Reads one `[x, y]` field of a current: shape `(2,)` (else `ValueError`),
+/// finite (else `ConfigError` naming the field and the value).
+fn current_field(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<[f64; 2]> {
+    let name = format!("current {field}");
+    let array = as_f64_array(obj, &name)?;
+    check_shape(&name, array.shape(), &[2])?;
+    let view = array.as_array();
+    let v = [view[0], view[1]];
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(config_error(format!(
+            "invalid current `{field}` = [{}, {}]: must be finite",
+            py_float(v[0]),
+            py_float(v[1])
+        )));
+    }
+    Ok(v)
+}
+
+/// Reads the `current` argument: `None` is still water, a 2-sequence is a
+/// steady current of that velocity (m/s), a dict has the keys `velocity`
+/// (m/s) and `acceleration` (m/s²), each `[x, y]` and zero if left out.
+/// Speeds above `MAX_CURRENT_SPEED` are refused.
+fn read_current(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Current>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    let mut current = Current::default();
+    if let Ok(dict) = obj.cast::<PyDict>() {
+        for (key, value) in dict.iter() {
+            let key: String = key.extract().map_err(|_| {
+                config_error(format!("current keys must be strings, got {}", repr(&key)))
+            })?;
+            match key.as_str() {
+                "velocity" => current.velocity = current_field(&value, "velocity")?,
+                "acceleration" => current.acceleration = current_field(&value, "acceleration")?,
+                _ => {
+                    return Err(config_error(format!(
+                        "unknown current field `{key}`; the fields are velocity, acceleration"
+                    )))
+                }
+            }
+        }
+    } else {
+        current.velocity = current_field(obj, "velocity")?;
+    }
+    let [ux, uy] = current.velocity;
+    let speed = ux.hypot(uy);
+    if speed > MAX_CURRENT_SPEED {
+        return Err(config_error(format!(
+            "invalid current `velocity` = [{}, {}]: its speed {} m/s is above the maximum {} m/s",
+            py_float(ux),
+            py_float(uy),
+            py_float(speed),
+            py_float(MAX_CURRENT_SPEED)
+        )));
+    }
+    Ok(Some(current))
+}
+
+/// Reads an optional `(2,)` disturbance, zero if `None`.
+fn disturbance(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Vector2<f64>> {
+    obj.filter(|o| !o.is_none())
+        .map_or_else(|| Ok(Vector2::zeros()), |o| vector2(o, "d"))
+}
+
+type JacobianArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+fn jacobian_arrays<'py>(py: Python<'py>, j: &Jacobians) -> JacobianArrays<'py> {
+    (
+        Array2::from_shape_fn((4, 4), |(r, c)| j.a[(r, c)]).into_pyarray(py),
+        Array2::from_shape_fn((4, 2), |(r, c)| j.b[(r, c)]).into_pyarray(py),
+    )
+}
+
 /// The arm in water, with its parameters validated. Methods take and return
 /// float64 arrays; the state is `[θ1, θ2, θ̇1, θ̇2]` (rad, rad/s).
 #[pyclass(name = "Plant", module = "hydroarm._native", frozen)]
@@ -299,33 +375,47 @@ impl PyPlant {
         Ok(matrix(py, &self.0.mass_matrix(&theta)))
     }
 
-    /// `C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ)`, shape `(2,)`.
+    /// `C(θ,θ̇) θ̇ + cm(θ,θ̇) + τd(θ,θ̇) + G(θ)`, shape `(2,)`; in a `current`
+    /// the drag acts on the relative velocity and `τf` is added.
+    #[pyo3(signature = (theta, theta_dot, current = None))]
     fn bias_torque<'py>(
         &self,
         py: Python<'py>,
         theta: &Bound<'py, PyAny>,
         theta_dot: &Bound<'py, PyAny>,
+        current: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let theta = vector2(theta, "theta")?;
         let theta_dot = vector2(theta_dot, "theta_dot")?;
-        let b = self.0.bias_torque(&theta, &theta_dot);
+        let b = match read_current(current)? {
+            None => self.0.bias_torque(&theta, &theta_dot),
+            Some(c) => self.0.bias_torque_in(&theta, &theta_dot, &c),
+        };
         Ok(vector(py, [b[0], b[1]]))
     }
 
-    /// `ẋ = [θ̇, Mw⁻¹ (τ + d − bias)]`, shape `(4,)`.
+    /// `ẋ = [θ̇, Mw⁻¹ (τ + d − bias)]`, shape `(4,)`, in still water or `current`.
+    #[pyo3(signature = (state, tau, d, current = None))]
     fn derivative<'py>(
         &self,
         py: Python<'py>,
         state: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
         d: &Bound<'py, PyAny>,
+        current: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let state = state4(state, "state")?;
         let (tau, d) = (vector2(tau, "tau")?, vector2(d, "d")?);
-        Ok(vector(py, self.0.derivative(&state, &tau, &d).to_array()))
+        let dx = match read_current(current)? {
+            None => self.0.derivative(&state, &tau, &d),
+            Some(c) => self.0.derivative_in(&state, &tau, &d, &c),
+        };
+        Ok(vector(py, dx.to_array()))
     }
 
-    /// One classical RK4 step of length `dt` (s) with `tau` and `d` held, shape `(4,)`.
+    /// One classical RK4 step of length `dt` (s) with `tau`, `d` and the
+    /// `current` held, shape `(4,)`.
+    #[pyo3(signature = (state, tau, d, dt, current = None))]
     fn rk4_step<'py>(
         &self,
         py: Python<'py>,
@@ -333,24 +423,76 @@ impl PyPlant {
         tau: &Bound<'py, PyAny>,
         d: &Bound<'py, PyAny>,
         dt: f64,
+        current: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let state = state4(state, "state")?;
         let (tau, d) = (vector2(tau, "tau")?, vector2(d, "d")?);
         let dt = check_positive("dt", dt)?;
-        Ok(vector(py, self.0.rk4_step(&state, &tau, &d, dt).to_array()))
+        let next = match read_current(current)? {
+            None => self.0.rk4_step(&state, &tau, &d, dt),
+            Some(c) => self.0.rk4_step_in(&state, &tau, &d, &c, dt),
+        };
+        Ok(vector(py, next.to_array()))
     }
 
-    /// The lumped disturbance `x3 = Mw⁻¹ (d − C θ̇ − cm − τd − G)`, shape `(2,)`.
+    /// The lumped disturbance `x3 = Mw⁻¹ (d − C θ̇ − cm − τd − G)`, shape
+    /// `(2,)`; in a `current` it includes the current's forces.
+    #[pyo3(signature = (state, d, current = None))]
     fn lumped_disturbance<'py>(
         &self,
         py: Python<'py>,
         state: &Bound<'py, PyAny>,
         d: &Bound<'py, PyAny>,
+        current: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let state = state4(state, "state")?;
         let d = vector2(d, "d")?;
-        let x3 = self.0.lumped_disturbance(&state, &d);
+        let x3 = match read_current(current)? {
+            None => self.0.lumped_disturbance(&state, &d),
+            Some(c) => self.0.lumped_disturbance_in(&state, &d, &c),
+        };
         Ok(vector(py, [x3[0], x3[1]]))
+    }
+
+    /// `(A, B) = (∂ẋ/∂x, ∂ẋ/∂τ)` of `derivative` (docs/model.md §6.2),
+    /// shapes `(4, 4)` and `(4, 2)`; `d` defaults to zero, `current` to still water.
+    #[pyo3(signature = (state, tau, d = None, current = None))]
+    fn jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+        d: Option<&Bound<'py, PyAny>>,
+        current: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<JacobianArrays<'py>> {
+        let state = state4(state, "state")?;
+        let tau = vector2(tau, "tau")?;
+        let d = disturbance(d)?;
+        let current = read_current(current)?.unwrap_or_default();
+        let j = self.0.derivative_jacobian(&state, &tau, &d, &current);
+        Ok(jacobian_arrays(py, &j))
+    }
+
+    /// `(A, B) = (∂x⁺/∂x, ∂x⁺/∂τ)` of one RK4 step of length `dt` (s) with
+    /// `tau`, `d` and the `current` held (docs/model.md §6.2), shapes `(4, 4)`
+    /// and `(4, 2)`.
+    #[pyo3(signature = (state, tau, d = None, current = None, *, dt))]
+    fn step_jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+        d: Option<&Bound<'py, PyAny>>,
+        current: Option<&Bound<'py, PyAny>>,
+        dt: f64,
+    ) -> PyResult<JacobianArrays<'py>> {
+        let state = state4(state, "state")?;
+        let tau = vector2(tau, "tau")?;
+        let d = disturbance(d)?;
+        let current = read_current(current)?.unwrap_or_default();
+        let dt = check_positive("dt", dt)?;
+        let (_, j) = self.0.step_jacobian(&state, &tau, &d, &current, dt);
+        Ok(jacobian_arrays(py, &j))
     }
 
     fn __repr__(&self) -> String {
