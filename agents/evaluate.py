@@ -670,7 +670,9 @@ def format_paired(
 
 
 def load_callable(spec: str) -> Callable[[NDArray[np.float32]], Any]:
-    """``"package.module:name"`` → that attribute (a policy callable)."""
+    """``"package.module:name"`` → that attribute (a policy callable); a class
+    (a stateful policy such as ``agents.examples:ILQRPolicy``) is instantiated
+    with its defaults."""
     import importlib
 
     module, sep, name = spec.partition(":")
@@ -679,6 +681,8 @@ def load_callable(spec: str) -> Callable[[NDArray[np.float32]], Any]:
     obj = getattr(importlib.import_module(module), name)
     if not callable(obj):
         raise ValueError(f"{spec} is not callable")
+    if isinstance(obj, type):
+        obj = obj()
     policy: Callable[[NDArray[np.float32]], Any] = obj
     return policy
 
