@@ -72,7 +72,11 @@ from hydroarm.envs import native_batch
 CURRENT: dict[str, Any] = {
     "kind": "sum",
     "terms": [
-        {"kind": "constant", "speed": [0.0, 1.0], "direction": [-3.141592653589793, 3.141592653589793]},
+        {
+            "kind": "constant",
+            "speed": [0.0, 1.0],
+            "direction": [-3.141592653589793, 3.141592653589793],
+        },
         {"kind": "sines", "count": 1, "amplitude": [0.05, 0.2], "frequency": [0.05, 0.3]},
         {"kind": "ornstein_uhlenbeck", "sigma": [0.1, 0.1], "tau_c": 2.0},
     ],

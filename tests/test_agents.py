@@ -148,7 +148,7 @@ def test_evaluate_prints_the_table_and_baselines_match_hydroarm_evaluate(
         )
 
 
-@pytest.mark.parametrize("scenario_set", ["paper", "tracking"])
+@pytest.mark.parametrize("scenario_set", ["paper", "tracking", "current"])
 def test_baseline_rows_equal_evaluate_for_the_same_seeds(scenario_set: str) -> None:
     overrides = {"duration": DURATION}
     diverged = 0

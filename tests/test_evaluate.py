@@ -23,6 +23,7 @@ TRACE_NAMES = (
     "d",
     "tau_w",
     "tau",
+    "current",
 )
 
 

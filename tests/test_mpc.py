@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
 import hydroarm
-from agents.examples import ILQRPolicy, ILQRResidualPolicy
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from agents.examples import ILQRPolicy, ILQRResidualPolicy  # noqa: E402
 
 
 def observation(x: np.ndarray, theta_d: np.ndarray) -> np.ndarray:

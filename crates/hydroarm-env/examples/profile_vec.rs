@@ -1,5 +1,8 @@
 //! Steps a batch of the default environment, for profilers.
-//! `cargo run --release -p hydroarm-env --example profile_vec -- [num_envs] [steps] [residual|direct] [paper]`
+//! `cargo run --release -p hydroarm-env --example profile_vec -- [num_envs] [steps] [residual|direct] [paper|tracking] [CURRENT_JSON]`
+//!
+//! `CURRENT_JSON` puts the batch in an ocean current, e.g.
+//! `'{"kind": "constant", "speed": [0, 1]}'` (docs/model.md §4.3).
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
 
@@ -18,9 +21,13 @@ fn main() {
             ..EnvConfig::default()
         },
     };
+    let current = args.next().map_or_else(Default::default, |s| {
+        serde_json::from_str(&s).expect("current")
+    });
     // One thread, as at every earlier commit, so that its ns/tick compare.
     let config = EnvConfig {
         num_threads: 1,
+        current,
         ..config
     };
     let mut env = VecEnv::new(config, n).unwrap();
