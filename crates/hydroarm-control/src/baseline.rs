@@ -11,13 +11,15 @@
 //! 3. [`Baseline::observe`]: forward-Euler observer step with `τ_k`.
 
 use hydroarm_numerics::fast::sin_cos;
-use hydroarm_numerics::Pair;
-use hydroarm_plant::{solve_symmetric, Plant, PlantParams, Sym};
+use hydroarm_numerics::{Lanes, Pair};
+use hydroarm_plant::{solve_symmetric, Model, Plant, PlantParams, Sym, Trig};
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, Result};
-use crate::law::{AnyLaw, ControlLaw, LawInputLanes, LawKind, SlidingModeParams};
+use crate::law::{
+    AnyLaw, ClassicalParams, ControlLaw, LawInputLanes, LawKind, ModelTerm, SlidingModeParams,
+};
 use crate::limiter::{Limiter, LimiterParams};
 use crate::observer::{
     pair, AnyObserver, Observer, ObserverKind, ObserverLanes, ObserverParams, ObserverRates,
@@ -57,8 +59,10 @@ pub struct BaselineConfig {
     pub limited: bool,
     /// Observer gains (paper Table 3).
     pub observer_params: ObserverParams,
-    /// Law gains.
+    /// Gains of the sliding-mode laws.
     pub law_params: SlidingModeParams,
+    /// Gains of the classical laws (`pd`, `pid`, `ctc`).
+    pub classical_params: ClassicalParams,
     /// Limiter parameters.
     pub limiter: LimiterParams,
     /// The velocity signal of the error rate.
@@ -75,6 +79,7 @@ impl Default for BaselineConfig {
             limited: true,
             observer_params: ObserverParams::default(),
             law_params: SlidingModeParams::default(),
+            classical_params: ClassicalParams::default(),
             limiter: LimiterParams::default(),
             velocity: Velocity::default(),
             nominal: PlantParams::default(),
@@ -84,7 +89,7 @@ impl Default for BaselineConfig {
 
 impl BaselineConfig {
     /// The configuration called `name`: `<observer>-<law>[-unlimited]`, e.g.
-    /// `fteso-gftsmc`, `eso-gftsmc`, `fteso-ref29-smc-unlimited`.
+    /// `fteso-gftsmc`, `eso-gftsmc`, `fteso-ref29-smc-unlimited`, `none-pd`.
     pub fn from_name(name: &str) -> Result<Self> {
         let unknown = || ControlError::UnknownName {
             what: "baseline",
@@ -116,7 +121,9 @@ impl BaselineConfig {
     }
 }
 
-/// Every baseline name: the paper's five first, then the other combinations.
+/// Every baseline name: the paper's five first, then the other combinations
+/// (observers `eso`, `fteso-ref29`, `fteso`, `none`; laws `gftsmc`, `smc`,
+/// `ftsmc`, `pd`, `pid`, `ctc`).
 pub fn list_baselines() -> Vec<String> {
     let mut names: Vec<String> = PAPER_BASELINES.iter().map(|s| s.to_string()).collect();
     for observer in ObserverKind::ALL {
@@ -141,6 +148,8 @@ pub struct Command {
     pub tau_w: Vector2<f64>,
     /// Nominal `Mw(y)`.
     pub mass_matrix: Matrix2<f64>,
+    /// The law's tracking error `e = θd − x̂1`, which PID integrates.
+    pub e: Vector2<f64>,
 }
 
 /// [`Command`] for `L` lanes.
@@ -152,6 +161,8 @@ pub struct CommandLanes<const L: usize> {
     pub tau_w: Pair<L>,
     /// The nominal `Mw(y)` the law and the observer's input term use.
     pub mass_matrix: Sym<L>,
+    /// The law's tracking error `e = θd − x̂1`, which PID integrates.
+    pub e: Pair<L>,
 }
 
 /// A built baseline controller. Immutable; the observer state is the caller's.
@@ -162,14 +173,22 @@ pub struct Baseline {
     law: AnyLaw,
     limiter: Limiter,
     nominal: Plant,
+    model_term: ModelTerm,
 }
 
 impl Baseline {
     /// Builds and validates the baseline.
     pub fn new(config: BaselineConfig) -> Result<Self> {
+        // A classical law compensates the nominal model only when no x̂3 does.
+        let model_term = if config.observer.estimates_disturbance() {
+            ModelTerm::None
+        } else {
+            config.law.model_term()
+        };
         Ok(Self {
             observer: AnyObserver::new(config.observer, &config.observer_params)?,
-            law: AnyLaw::new(config.law, &config.law_params)?,
+            law: AnyLaw::new(config.law, &config.law_params, &config.classical_params)?,
+            model_term,
             limiter: Limiter::new(config.limiter, config.limited)?,
             nominal: Plant::new(config.nominal)?,
             config,
@@ -215,6 +234,7 @@ impl Baseline {
             rates: c.rates.get(0),
             tau_w: Vector2::new(c.tau_w[0].0[0], c.tau_w[1].0[0]),
             mass_matrix: c.mass_matrix.matrix(0),
+            e: Vector2::new(c.e[0].0[0], c.e[1].0[0]),
         }
     }
 
@@ -233,18 +253,35 @@ impl Baseline {
             Velocity::Xhat1Dot => rates.xhat1_dot,
             Velocity::Xhat2 => xhat.xhat2,
         };
+        // β of the classical laws without a disturbance observer (docs/model.md §10.5);
+        // decided once per block, so the sliding-mode laws never compute it.
+        let model_torque = match self.model_term {
+            ModelTerm::None => [Lanes::splat(0.0); 2],
+            ModelTerm::Gravity => self.nominal_lanes().gravity(&Trig::new(y[0], y[1])),
+            ModelTerm::Bias => self.nominal_lanes().bias(&Trig::new(y[0], y[1]), &velocity),
+        };
+        let e = [theta_d[0] - xhat.xhat1[0], theta_d[1] - xhat.xhat1[1]];
         let input = LawInputLanes {
-            e: [theta_d[0] - xhat.xhat1[0], theta_d[1] - xhat.xhat1[1]],
+            e,
             e_dot: [theta_d_dot[0] - velocity[0], theta_d_dot[1] - velocity[1]],
             theta_d_ddot: *theta_d_ddot,
             xhat3: xhat.xhat3,
             mass_matrix,
+            integral: xhat.integral,
+            model_torque,
         };
         CommandLanes {
             rates,
             tau_w: self.law.torque_lanes(&input),
             mass_matrix,
+            e,
         }
+    }
+
+    /// The nominal plant in every one of `L` lanes.
+    #[inline(always)]
+    fn nominal_lanes<const L: usize>(&self) -> Model<L> {
+        Model::gather(std::slice::from_ref(&self.nominal))
     }
 
     /// [`Baseline::observe`] for `L` lanes.
@@ -257,7 +294,9 @@ impl Baseline {
         dt: f64,
     ) -> ObserverLanes<L> {
         let input_accel = command.mass_matrix.solve(tau);
-        command.rates.euler_step(xhat, &input_accel, dt)
+        let mut next = command.rates.euler_step(xhat, &input_accel, dt);
+        next.integral = self.law.integrate(&xhat.integral, &command.e, dt);
+        next
     }
 
     /// The applied torque for a commanded `τw` at time `t` since the episode start.
@@ -276,7 +315,12 @@ impl Baseline {
         dt: f64,
     ) -> ObserverState {
         let input_accel = solve_symmetric(&command.mass_matrix, tau);
-        command.rates.euler_step(xhat, &input_accel, dt)
+        let mut next = command.rates.euler_step(xhat, &input_accel, dt);
+        let integral = self
+            .law
+            .integrate(&pair(&xhat.integral), &pair(&command.e), dt);
+        next.integral = Vector2::new(integral[0].0[0], integral[1].0[0]);
+        next
     }
 }
 
@@ -304,7 +348,21 @@ mod tests {
         for name in list_baselines() {
             assert_eq!(BaselineConfig::from_name(&name).unwrap().name(), name);
         }
-        assert_eq!(list_baselines().len(), 18);
+        // Four observers × six laws, limited and not.
+        assert_eq!(list_baselines().len(), 48);
+        for name in [
+            "fteso-pd",
+            "fteso-pid",
+            "fteso-ctc",
+            "none-pd",
+            "none-pid",
+            "none-ctc-unlimited",
+            "none-gftsmc",
+        ] {
+            assert!(list_baselines().contains(&name.to_owned()), "{name}");
+        }
+        let b = BaselineConfig::from_name("none-pid").unwrap();
+        assert_eq!((b.observer, b.law), (ObserverKind::None, LawKind::Pid));
         assert_eq!(&list_baselines()[..5], &PAPER_BASELINES.map(String::from));
     }
 
@@ -313,7 +371,8 @@ mod tests {
         for bad in [
             "fteso",
             "pid",
-            "fteso-pid",
+            "fteso-pi",
+            "nothing-pd",
             "foo-gftsmc",
             "fteso-gftsmc-limited",
             "",
@@ -365,5 +424,113 @@ mod tests {
         let next = b.observe(&xhat, &cmd, &tau, 1e-4);
         let want = solve_symmetric(&cmd.mass_matrix, &tau) * 1e-4;
         assert_eq!(next.xhat2, want);
+    }
+
+    /// A hand-built controller state and reference.
+    fn hand_input() -> (ObserverState, Vector2<f64>, [Vector2<f64>; 3]) {
+        let xhat = ObserverState {
+            xhat1: Vector2::new(0.3, -0.2),
+            xhat2: Vector2::new(0.7, 0.4),
+            xhat3: Vector2::new(-3.0, 5.0),
+            integral: Vector2::new(2e-4, -1e-4),
+        };
+        let y = Vector2::new(0.31, -0.19);
+        let reference = [
+            Vector2::new(0.35, -0.1),
+            Vector2::new(0.9, 0.5),
+            Vector2::new(-0.4, 0.2),
+        ];
+        (xhat, y, reference)
+    }
+
+    #[test]
+    fn classical_baselines_give_their_formulas() {
+        let c = ClassicalParams::default();
+        let diag = |k: [f64; 2], v: Vector2<f64>| Vector2::new(k[0] * v[0], k[1] * v[1]);
+        for observer in ["fteso", "none"] {
+            for law in ["pd", "pid", "ctc"] {
+                let name = format!("{observer}-{law}");
+                let b = Baseline::from_name(&name).unwrap();
+                let (mut xhat, y, [th, th_dot, th_ddot]) = hand_input();
+                if observer == "none" {
+                    xhat.xhat3 = Vector2::zeros();
+                }
+                let cmd = b.command(&xhat, &y, &th, &th_dot, &th_ddot);
+                let rates = b.observer.rates(&xhat, &y);
+                let (e, e_dot) = (th - xhat.xhat1, th_dot - rates.xhat1_dot);
+                let plant = b.nominal();
+                let m = plant.mass_matrix(&y);
+                let trig = Trig::new(Lanes([y[0]]), Lanes([y[1]]));
+                // With the FTESO, −Mw x̂3 replaces the model term.
+                let (gravity, bias) = if observer == "fteso" {
+                    (-m * xhat.xhat3, -m * xhat.xhat3)
+                } else {
+                    let v = rates.xhat1_dot;
+                    (plant.gravity_torque(&trig), plant.bias_torque(&y, &v))
+                };
+                let want = match law {
+                    "pd" => diag(c.pd.kp, e) + diag(c.pd.kd, e_dot) + gravity,
+                    "pid" => {
+                        diag(c.pid.kp, e)
+                            + diag(c.pid.ki, xhat.integral)
+                            + diag(c.pid.kd, e_dot)
+                            + gravity
+                    }
+                    _ => m * (th_ddot + diag(c.ctc.kp, e) + diag(c.ctc.kd, e_dot)) + bias,
+                };
+                let got = cmd.tau_w;
+                assert!(
+                    (got - want).norm() < 1e-12 * want.norm(),
+                    "{name}: {got} vs {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn pid_integrates_the_error_in_the_observer_step() {
+        let b = Baseline::from_name("fteso-pid").unwrap();
+        let limit = b.config().classical_params.pid.integral_limit;
+        let (xhat, y, [th, th_dot, th_ddot]) = hand_input();
+        let cmd = b.command(&xhat, &y, &th, &th_dot, &th_ddot);
+        let tau = Vector2::new(1.0, 2.0);
+        let next = b.observe(&xhat, &cmd, &tau, 1e-4);
+        assert_eq!(next.integral, xhat.integral + cmd.e * 1e-4);
+        // The lanes path gives the same bits.
+        let lanes = b.observe_lanes(
+            &ObserverLanes::from(&xhat),
+            &b.command_lanes(
+                &ObserverLanes::from(&xhat),
+                &pair(&y),
+                &[pair(&th), pair(&th_dot), pair(&th_ddot)],
+            ),
+            &pair(&tau),
+            1e-4,
+        );
+        assert_eq!(lanes.get(0).integral, next.integral);
+        // A large step saturates at ±integral_limit.
+        let next = b.observe(&xhat, &cmd, &tau, 1e3);
+        assert_eq!(next.integral, Vector2::new(limit[0], limit[1]));
+        // Other laws leave it as it is.
+        let smc = Baseline::from_name("fteso-gftsmc").unwrap();
+        let cmd = smc.command(&xhat, &y, &th, &th_dot, &th_ddot);
+        assert_eq!(smc.observe(&xhat, &cmd, &tau, 1e-4).integral, xhat.integral);
+    }
+
+    #[test]
+    fn classical_params_are_configurable_and_checked() {
+        let partial: BaselineConfig =
+            serde_json::from_str(r#"{"law": "pid", "classical_params": {"pid": {"kp": [1, 2], "ki": [0, 0], "kd": [3, 4], "integral_limit": [0.5, 0.5]}}}"#)
+                .unwrap();
+        assert_eq!(partial.classical_params.pid.kd, [3.0, 4.0]);
+        assert_eq!(partial.classical_params.pd, ClassicalParams::default().pd);
+        assert!(serde_json::from_str::<BaselineConfig>(
+            r#"{"classical_params": {"pd": {"kp": [1, 1], "kd": [1, 1], "ki": [1, 1]}}}"#
+        )
+        .is_err());
+        let mut config = BaselineConfig::from_name("none-ctc").unwrap();
+        config.classical_params.ctc.kp[0] = -2.0;
+        let msg = Baseline::new(config).unwrap_err().to_string();
+        assert!(msg.contains("`ctc.kp[0]` = -2"), "{msg}");
     }
 }

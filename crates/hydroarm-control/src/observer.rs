@@ -14,6 +14,9 @@
 //! | [`FtesoRef29`] | sig^¾ | sig^¾ | sig^½ |
 //! | [`Fteso`] (eq. 22) | sig^α1 + (η1/k1) sgn | sig^α2 + (η2/k2) sgn | sig^α3 + (η3/k3) sgn |
 //!
+//! [`StateObserver`] (`none`) is the linear observer of `(θ, θ̇)` alone: the
+//! ESO with `k3 = 0` and `x̂3 ≡ 0` (docs/model.md §9.1).
+//!
 //! The right-hand side is evaluated in two parts because the applied torque
 //! is known only after the control law has used `x̂̇1`: [`Observer::rates`]
 //! gives everything but the input term, and [`ObserverRates::euler_step`]
@@ -26,7 +29,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check, Result};
 
-/// The estimates `x̂1` (angle), `x̂2` (velocity), `x̂3` (lumped disturbance).
+/// The estimates `x̂1` (angle), `x̂2` (velocity), `x̂3` (lumped disturbance),
+/// and the rest of the controller's state: the PID law's error integral,
+/// which resets, batches and snapshots with the estimates.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ObserverState {
     /// Angle estimate `x̂1` (rad).
@@ -35,6 +40,9 @@ pub struct ObserverState {
     pub xhat2: Vector2<f64>,
     /// Lumped-disturbance estimate `x̂3` (rad/s²).
     pub xhat3: Vector2<f64>,
+    /// The PID law's clamped integral of the tracking error `∫e dt` (rad·s);
+    /// zero for every other law (docs/model.md §10.7).
+    pub integral: Vector2<f64>,
 }
 
 /// The observer's right-hand side at one tick, without the input term.
@@ -73,6 +81,8 @@ pub struct ObserverLanes<const L: usize> {
     pub xhat2: Pair<L>,
     /// Lumped-disturbance estimates `x̂3` (rad/s²).
     pub xhat3: Pair<L>,
+    /// The PID law's error integrals `∫e dt` (rad·s).
+    pub integral: Pair<L>,
 }
 
 impl<const L: usize> ObserverLanes<L> {
@@ -84,6 +94,7 @@ impl<const L: usize> ObserverLanes<L> {
             xhat1: v(&self.xhat1),
             xhat2: v(&self.xhat2),
             xhat3: v(&self.xhat3),
+            integral: v(&self.integral),
         }
     }
 
@@ -94,10 +105,12 @@ impl<const L: usize> ObserverLanes<L> {
             self.xhat1[j].0[l] = x.xhat1[j];
             self.xhat2[j].0[l] = x.xhat2[j];
             self.xhat3[j].0[l] = x.xhat3[j];
+            self.integral[j].0[l] = x.integral[j];
         }
     }
 
-    /// Whether each lane's estimates are finite.
+    /// Whether each lane's estimates are finite. The integral is not
+    /// checked: it accumulates errors of estimates that were.
     #[inline(always)]
     pub fn is_finite(&self) -> hydroarm_numerics::Mask<L> {
         let mut m = self.xhat1[0].is_finite();
@@ -115,6 +128,7 @@ impl<const L: usize> ObserverLanes<L> {
             xhat1: pick(&a.xhat1, &b.xhat1),
             xhat2: pick(&a.xhat2, &b.xhat2),
             xhat3: pick(&a.xhat3, &b.xhat3),
+            integral: pick(&a.integral, &b.integral),
         }
     }
 }
@@ -125,6 +139,7 @@ impl From<&ObserverState> for ObserverLanes<1> {
             xhat1: pair(&x.xhat1),
             xhat2: pair(&x.xhat2),
             xhat3: pair(&x.xhat3),
+            integral: pair(&x.integral),
         }
     }
 }
@@ -302,6 +317,42 @@ impl Observer for Eso {
     }
 }
 
+/// The linear observer of `(θ, θ̇)` alone, `none` in baseline names: the
+/// [`Eso`] with `k3 = 0` and `x̂3 ≡ 0`, so that a law gets a velocity
+/// estimate but no disturbance compensation (docs/model.md §9.1). Uses `k1`
+/// and `k2` of the parameters; `k3` is ignored.
+///
+/// ```text
+/// x̂̇1 = x̂2 − k1 x̃1
+/// x̂̇2 = Mw⁻¹(y) τ − k2 x̃1
+/// x̂̇3 = 0
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateObserver {
+    k: [f64; 2],
+}
+
+impl StateObserver {
+    /// Builds the observer from the gains `k1, k2` of `params`.
+    pub fn new(params: &ObserverParams) -> Result<Self> {
+        let [k1, k2, _] = params.gains()?;
+        Ok(Self { k: [k1, k2] })
+    }
+}
+
+impl Observer for StateObserver {
+    #[inline(always)]
+    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+        let mut out = RatesLanes::default();
+        for i in 0..2 {
+            let err = xhat.xhat1[i] - y[i];
+            out.xhat1_dot[i] = xhat.xhat2[i] - err * self.k[0];
+            out.xhat2_dot_free[i] = -err * self.k[1];
+        }
+        out
+    }
+}
+
 /// Finite-time ESO of the paper's ref. \[29\]: `φ1 = φ2 = sig^¾`, `φ3 = sig^½`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FtesoRef29 {
@@ -424,23 +475,33 @@ pub enum ObserverKind {
     /// [`Fteso`].
     #[serde(rename = "fteso")]
     Fteso,
+    /// [`StateObserver`]: no disturbance observer.
+    #[serde(rename = "none")]
+    None,
 }
 
 impl ObserverKind {
-    /// Every kind, in the order of the paper's comparison.
-    pub const ALL: [ObserverKind; 3] = [
+    /// Every kind, in the order of the paper's comparison, then `none`.
+    pub const ALL: [ObserverKind; 4] = [
         ObserverKind::Eso,
         ObserverKind::FtesoRef29,
         ObserverKind::Fteso,
+        ObserverKind::None,
     ];
 
-    /// The name used in baseline names (`eso`, `fteso-ref29`, `fteso`).
+    /// The name used in baseline names (`eso`, `fteso-ref29`, `fteso`, `none`).
     pub fn name(self) -> &'static str {
         match self {
             ObserverKind::Eso => "eso",
             ObserverKind::FtesoRef29 => "fteso-ref29",
             ObserverKind::Fteso => "fteso",
+            ObserverKind::None => "none",
         }
+    }
+
+    /// Whether the observer estimates the lumped disturbance `x̂3` (all but `none`).
+    pub fn estimates_disturbance(self) -> bool {
+        self != ObserverKind::None
     }
 }
 
@@ -453,6 +514,8 @@ pub enum AnyObserver {
     FtesoRef29(FtesoRef29),
     /// FTESO of eq. 22.
     Fteso(Fteso),
+    /// No disturbance observer.
+    None(StateObserver),
 }
 
 impl AnyObserver {
@@ -462,6 +525,7 @@ impl AnyObserver {
             ObserverKind::Eso => AnyObserver::Eso(Eso::new(params)?),
             ObserverKind::FtesoRef29 => AnyObserver::FtesoRef29(FtesoRef29::new(params)?),
             ObserverKind::Fteso => AnyObserver::Fteso(Fteso::new(params)?),
+            ObserverKind::None => AnyObserver::None(StateObserver::new(params)?),
         })
     }
 }
@@ -473,6 +537,7 @@ impl Observer for AnyObserver {
             AnyObserver::Eso(o) => o.rates_lanes(xhat, y),
             AnyObserver::FtesoRef29(o) => o.rates_lanes(xhat, y),
             AnyObserver::Fteso(o) => o.rates_lanes(xhat, y),
+            AnyObserver::None(o) => o.rates_lanes(xhat, y),
         }
     }
 }
@@ -562,6 +627,7 @@ mod tests {
             xhat1: Vector2::new(0.01, -0.002),
             xhat2: Vector2::new(0.3, 0.1),
             xhat3: Vector2::new(-2.0, 1.0),
+            integral: Vector2::zeros(),
         };
         let y = Vector2::new(0.0, 0.0);
         let r = obs.rates(&xhat, &y);
@@ -635,5 +701,40 @@ mod tests {
             let err = Fteso::new(&p).unwrap_err().to_string();
             assert!(err.contains(field), "{err}");
         }
+    }
+
+    #[test]
+    fn state_observer_keeps_xhat3_at_zero_and_tracks_the_velocity() {
+        let p = ObserverParams::default();
+        let obs = AnyObserver::new(ObserverKind::None, &p).unwrap();
+        // A ramp θ = θ0 + w t: no unmodelled acceleration, so the estimates converge exactly.
+        let (xhat, th, w, mean3) = run_on_double_integrator(&obs, 0.0, 1e-4, 20_000);
+        assert_eq!((xhat.xhat3, mean3), (Vector2::zeros(), Vector2::zeros()));
+        assert!((xhat.xhat1 - th).norm() < 1e-9, "{xhat:?}");
+        assert!((xhat.xhat2 - w).norm() < 1e-7, "{xhat:?}");
+        // θ = sin t with its acceleration −sin t fed as the input term.
+        let dt = 1e-4;
+        let mut xhat = ObserverState::default();
+        for k in 0..50_000 {
+            let t = k as f64 * dt;
+            let y = Vector2::repeat(t.sin());
+            let rates = obs.rates(&xhat, &y);
+            xhat = rates.euler_step(&xhat, &Vector2::repeat(-t.sin()), dt);
+        }
+        let t = 50_000.0 * dt;
+        assert!(
+            (xhat.xhat2 - Vector2::repeat(t.cos())).norm() < 1e-3,
+            "{xhat:?}"
+        );
+        assert_eq!(xhat.xhat3, Vector2::zeros());
+        // A constant unmodelled acceleration c leaves the steady offset x̃1 = −c/k2
+        // (docs/model.md §9.1); x̂3 still stays at zero.
+        let c = 3.0;
+        let (xhat, th, _, _) = run_on_double_integrator(&obs, c, 1e-4, 30_000);
+        let offset = xhat.xhat1 - th;
+        for j in 0..2 {
+            assert!((offset[j] + c / p.k2).abs() < 1e-2 * c / p.k2, "{offset}");
+        }
+        assert_eq!(xhat.xhat3, Vector2::zeros());
     }
 }

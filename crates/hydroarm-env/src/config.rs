@@ -2,7 +2,7 @@
 //! is a keyword argument of `gymnasium.make` on the Python side.
 
 use hydroarm_control::{
-    BaselineConfig, LimiterParams, ObserverParams, SlidingModeParams, Velocity,
+    BaselineConfig, ClassicalParams, LimiterParams, ObserverParams, SlidingModeParams, Velocity,
 };
 use hydroarm_plant::PlantParams;
 use hydroarm_scenario::{DisturbanceConfig, ReferenceConfig, ScenarioConfig};
@@ -234,6 +234,9 @@ pub struct EnvConfig {
     /// The baseline's law gains (`k1, k2` per joint, `p, q`, `epsilon`, `psi`,
     /// `varpi`); the paper's by default.
     pub law_params: SlidingModeParams,
+    /// The classical laws' gains (`pd`, `pid`, `ctc`: `kp`, `kd`, PID's `ki`
+    /// and `integral_limit`, per joint); docs/model.md §10.9 by default.
+    pub classical_params: ClassicalParams,
     /// The limiter's ramp and bound `φ` (N·m); `φ` also scales direct actions.
     pub limiter: LimiterParams,
     /// Velocity signal of the baseline's error rate.
@@ -286,6 +289,7 @@ impl Default for EnvConfig {
             residual_scale: 5.0,
             observer_params: ObserverParams::default(),
             law_params: SlidingModeParams::default(),
+            classical_params: ClassicalParams::default(),
             limiter: LimiterParams::default(),
             velocity: Velocity::default(),
             reference: scenario.reference,
@@ -344,6 +348,7 @@ impl EnvConfig {
         })?;
         b.observer_params = self.observer_params;
         b.law_params = self.law_params;
+        b.classical_params = self.classical_params;
         b.limiter = self.limiter;
         b.velocity = self.velocity;
         b.nominal = self.nominal;
@@ -474,6 +479,9 @@ impl EnvConfig {
         self.law_params
             .validate()
             .map_err(|e| prefix("law_params", e.into()))?;
+        self.classical_params
+            .validate()
+            .map_err(|e| prefix("classical_params", e.into()))?;
         hydroarm_control::Limiter::new(self.limiter, true)
             .map_err(|e| prefix("limiter", e.into()))?;
         hydroarm_control::Baseline::new(self.baseline_config()?)?;

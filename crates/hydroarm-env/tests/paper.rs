@@ -134,6 +134,7 @@ fn traces_follow_the_execution_order() {
             xhat1: pair(g("xhat1"), k),
             xhat2: pair(g("xhat2"), k),
             xhat3: pair(g("xhat3"), k),
+            integral: Vector2::zeros(),
         };
         // Steps 1–3: measure (no noise), observer right-hand side, law, limiter.
         let cmd = baseline.command(
@@ -241,4 +242,46 @@ fn continuous_disturbance_is_sampled_at_the_stage_times() {
     };
     let msg = evaluate(&noisy).unwrap_err().to_string();
     assert!(msg.contains("continuous_disturbance"), "{msg}");
+}
+
+/// The classical baselines (docs/model.md §10.5–§10.9) on the paper's scenario
+/// stay bounded (the torque within the limiter's bound, the angles within
+/// 2 rad of a 1 rad reference) and track. The bounds are loose on purpose; a
+/// loop that does not track has a mean error of the order of the
+/// reference's mean `|sin t|` ≈ 0.64 rad.
+///
+/// - With the FTESO, `−Mw x̂3` removes what the observer estimates and the
+///   error poles are the sliding-mode law's (§10.9), so the error is of the
+///   proposed controller's order: below twice its own bound here (5e-4 rad,
+///   `proposed_controller_tracks_to_order_1e4_and_beats_eso`).
+/// - Without a disturbance observer the error also holds the observer's
+///   offset `x3/k2` (§9.1, `|Mw⁻¹ G| / k2` alone is about 1e-3 rad here)
+///   and whatever the nominal model leaves: 5e-2 rad, 5 % of the amplitude.
+#[test]
+fn classical_baselines_stay_bounded_and_track_the_paper_scenario() {
+    let phi = hydroarm_control::LimiterParams::default().phi_max;
+    for (name, bound) in [
+        ("fteso-pd", 1e-3),
+        ("fteso-pid", 1e-3),
+        ("fteso-ctc", 1e-3),
+        ("none-pd", 5e-2),
+        ("none-pid", 5e-2),
+        ("none-ctc", 5e-2),
+    ] {
+        let out = run(name);
+        let m = out.traces.metrics(0.0);
+        for j in 0..2 {
+            assert!(
+                m.tracking_mean_abs[j] < bound,
+                "{name}: {:?}",
+                m.tracking_mean_abs
+            );
+            assert!(m.peak_torque[j] <= phi, "{name}: {:?}", m.peak_torque);
+        }
+        let theta = out.traces.get("theta").unwrap();
+        assert!(theta.iter().all(|t| t.abs() < 2.0), "{name}");
+        if name.starts_with("none-") {
+            assert!(out.traces.get("xhat3").unwrap().iter().all(|&x| x == 0.0));
+        }
+    }
 }
