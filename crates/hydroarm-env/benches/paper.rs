@@ -1,6 +1,7 @@
 //! One 20 s paper-scenario run of the proposed controller (200,000 ticks),
-//! batched stepping, and the batched kernel on each instruction set the CPU
-//! has (same bits, different speed).
+//! of the ESO comparison and of two classical baselines beside it, batched
+//! stepping, and the batched kernel on each instruction set the CPU has
+//! (same bits, different speed).
 
 use std::hint::black_box;
 
@@ -11,7 +12,7 @@ use hydroarm_env::{evaluate, Buffers, Control, EnvConfig, EvaluateConfig, Instru
 fn paper(c: &mut Criterion) {
     let mut group = c.benchmark_group("paper");
     group.sample_size(10);
-    for name in ["fteso-gftsmc", "eso-gftsmc"] {
+    for name in ["fteso-gftsmc", "eso-gftsmc", "fteso-pid", "none-ctc"] {
         let config = EvaluateConfig {
             baseline: BaselineConfig::from_name(name).unwrap(),
             ..Default::default()

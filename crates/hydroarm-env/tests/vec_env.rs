@@ -709,3 +709,146 @@ fn snapshots_of_another_configuration_or_garbage_are_refused_untouched() {
     );
     assert!(env.snapshot(2).is_err());
 }
+
+/// The classical baselines (docs/model.md §10.5–§10.9), with and without the FTESO.
+const CLASSICAL: [&str; 6] = [
+    "fteso-pd",
+    "fteso-pid",
+    "fteso-ctc",
+    "none-pd",
+    "none-pid",
+    "none-ctc",
+];
+
+#[test]
+fn classical_baselines_reproduce_evaluate_bit_for_bit() {
+    for name in CLASSICAL {
+        let config = EnvConfig {
+            duration: 0.3,
+            frame_skip: 50,
+            baseline: name.into(),
+            ..EnvConfig::paper(Control::Residual)
+        };
+        assert_zero_residual_matches_evaluate(config, BaselineConfig::from_name(name).unwrap());
+    }
+}
+
+#[test]
+fn classical_baselines_give_the_same_bits_on_every_thread_count_and_instruction_set() {
+    let supported: Vec<InstructionSet> = InstructionSet::ALL
+        .into_iter()
+        .filter(|isa| isa.is_supported())
+        .collect();
+    for name in ["fteso-pid", "none-pid", "none-ctc", "none-pd"] {
+        let run = |num_threads, instruction_set| {
+            rollout(
+                &EnvConfig {
+                    baseline: name.into(),
+                    num_threads,
+                    instruction_set,
+                    ..varied(Control::Residual)
+                },
+                11,
+                15,
+                5,
+            )
+        };
+        let reference = run(1, InstructionSet::Baseline);
+        assert_eq!(reference, run(2, InstructionSet::Baseline), "{name}");
+        for &isa in &supported {
+            assert_eq!(reference, run(1, isa), "{name} {isa:?}");
+        }
+        // Environment i of a batch of 11 is the single environment seeded 5 + i.
+        let config = EnvConfig {
+            baseline: name.into(),
+            ..varied(Control::Residual)
+        };
+        let zero_rollout = |n: usize, seed: u64, i: usize| {
+            let mut env = VecEnv::new(config.clone(), n).unwrap();
+            let mut buf = Buffers::for_env(&env);
+            env.reset(Some(seed), None, None, buf.outputs()).unwrap();
+            let d = env.obs_dim();
+            (0..15)
+                .map(|_| {
+                    env.step(&vec![0.0; 2 * n], buf.outputs()).unwrap();
+                    buf.obs[d * i..d * (i + 1)].to_vec()
+                })
+                .collect::<Vec<_>>()
+        };
+        for i in [0usize, 7, 10] {
+            assert_eq!(
+                zero_rollout(11, 5, i),
+                zero_rollout(1, 5 + i as u64, 0),
+                "{name} env {i}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_pid_integral_resets_with_the_episode_and_round_trips_through_a_snapshot() {
+    let config = EnvConfig {
+        baseline: "none-pid".into(),
+        autoreset: Autoreset::SameStep,
+        duration: 50.0 * 10.0 * EnvConfig::default().dt_ctrl,
+        frame_skip: 10,
+        ..varied(Control::Residual)
+    };
+    // A reset clears the integral: a used environment reset with a seed
+    // continues as a fresh one reset with it.
+    let mut used = VecEnv::new(config.clone(), 2).unwrap();
+    let mut ubuf = Buffers::for_env(&used);
+    used.reset(Some(4), None, None, ubuf.outputs()).unwrap();
+    continue_env(&mut used, &mut ubuf, 1, 30);
+    used.reset(Some(4), None, None, ubuf.outputs()).unwrap();
+    let mut fresh = VecEnv::new(config.clone(), 2).unwrap();
+    let mut fbuf = Buffers::for_env(&fresh);
+    fresh.reset(Some(4), None, None, fbuf.outputs()).unwrap();
+    assert_eq!(
+        continue_env(&mut used, &mut ubuf, 1, 20),
+        continue_env(&mut fresh, &mut fbuf, 1, 20)
+    );
+
+    // A snapshot holds it: restoring continues bit for bit, in another batch too.
+    let snapshot = used.snapshot(1).unwrap();
+    let bytes = snapshot.to_bytes();
+    let expected = continue_env(&mut used, &mut ubuf, 1, 40);
+    let mut other = VecEnv::new(config.clone(), 9).unwrap();
+    let mut obuf = Buffers::for_env(&other);
+    other.reset(Some(99), None, None, obuf.outputs()).unwrap();
+    let decoded = hydroarm_env::EnvSnapshot::from_bytes(&bytes).unwrap();
+    other.restore(4, &decoded, obuf.outputs()).unwrap();
+    assert_eq!(continue_env(&mut other, &mut obuf, 4, 40), expected);
+
+    // And the integral matters: the same run with another clamp differs.
+    let mut clamped = config.clone();
+    clamped.classical_params.pid.integral_limit = [1e-9, 1e-9];
+    let mut env = VecEnv::new(clamped, 2).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(4), None, None, buf.outputs()).unwrap();
+    let mut base = VecEnv::new(config, 2).unwrap();
+    let mut bbuf = Buffers::for_env(&base);
+    base.reset(Some(4), None, None, bbuf.outputs()).unwrap();
+    assert_ne!(
+        continue_env(&mut env, &mut buf, 1, 20),
+        continue_env(&mut base, &mut bbuf, 1, 20)
+    );
+}
+
+#[test]
+fn invalid_classical_gains_are_refused_with_their_dotted_path() {
+    let mut config = EnvConfig::default();
+    config.classical_params.pid.integral_limit[0] = -0.5;
+    let err = VecEnv::new(config, 1).unwrap_err().to_string();
+    assert!(
+        err.contains("classical_params.pid.integral_limit[0]") && err.contains("-0.5"),
+        "{err}"
+    );
+    let mut config = EnvConfig {
+        baseline: "fteso-pd".into(),
+        ..EnvConfig::default()
+    };
+    config.classical_params.pd.kd[1] = f64::NAN;
+    let err = VecEnv::new(config, 1).unwrap_err().to_string();
+    assert!(err.contains("classical_params.pd.kd[1]"), "{err}");
+}
