@@ -29,6 +29,11 @@ Examples::
     python agents/evaluate.py runs/sac_residual --sets paper tracking hard --episodes 20 \\
         --json results.json --plots plots/
     python agents/evaluate.py --sets tracking --episodes 10     # baselines only
+    python agents/evaluate.py --sets paper tracking --classical  # + PD, PID, CTC rows
+
+``--classical`` adds the classical rows of ``hydroarm.CLASSICAL_BASELINES``
+(PD, PID and computed torque, with and without the FTESO, docs/model.md §10.5–§10.9);
+``--baselines`` takes any names of ``hydroarm.list_baselines()``.
 """
 
 from __future__ import annotations
@@ -348,6 +353,7 @@ def evaluate_reference(
         initial_state=list(env.state(0)),
         limiter=cfg["limiter"],
         velocity=cfg["velocity"],
+        classical_params=cfg["classical_params"],
     )
     n = len(result.traces["t"]) - 1 if samples is None else samples
     return trace_metrics(result.traces, cfg["dt_ctrl"], n)
@@ -532,7 +538,16 @@ def set_result(labelled: Sequence[tuple[str, list[Episode]]]) -> dict[str, Any]:
 
 # Environment keywords that change the controller under a zero residual.
 _CONTROLLER_KEYS = frozenset(
-    {"baseline", "observer_params", "law_params", "limiter", "velocity", "dt_ctrl", "n_sub"}
+    {
+        "baseline",
+        "observer_params",
+        "law_params",
+        "classical_params",
+        "limiter",
+        "velocity",
+        "dt_ctrl",
+        "n_sub",
+    }
 )
 
 
@@ -716,7 +731,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--baselines",
         nargs="*",
         default=list(hydroarm.PAPER_BASELINES),
-        help="baseline rows (default: the paper's five)",
+        help="baseline rows (default: the paper's five); any of hydroarm.list_baselines()",
+    )
+    p.add_argument(
+        "--classical",
+        action="store_true",
+        help="add the classical PD/PID/CTC rows (hydroarm.CLASSICAL_BASELINES) to --baselines",
     )
     add_key_value_option(
         p, "--env-kwargs", "override every set's environment keywords (e.g. duration=2)"
@@ -755,12 +775,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    baselines = list(args.baselines)
+    if args.classical:
+        baselines += [b for b in hydroarm.CLASSICAL_BASELINES if b not in baselines]
     results = evaluate_all(
         runs,
         args.sets,
         args.episodes,
         args.seed,
-        baselines=args.baselines,
+        baselines=baselines,
         overrides=overrides,
         policies=policies,
         policy_control=args.policy_control,

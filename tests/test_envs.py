@@ -728,6 +728,11 @@ def test_unknown_keyword_raises_config_error(env_id: str) -> None:
         ({"law_params": {"k2": [60.0, -1.0]}}, r"law_params.k2\[1\]"),
         ({"law_params": {"varpi": float("inf")}}, "law_params.varpi"),
         ({"law_params": {"gain": 1.0}}, "gain"),
+        ({"classical_params": {"pd": {"kp": [-1.0, 1.0]}}}, r"classical_params.pd.kp\[0\]"),
+        (
+            {"classical_params": {"pid": {"integral_limit": [1.0, 0.0]}}},
+            r"classical_params.pid.integral_limit\[1\]` = 0",
+        ),
         ({"limiter": {"mu": -5.0}}, "limiter.mu"),
     ],
 )

@@ -100,7 +100,7 @@ def test_options_model_mismatch_and_scenarios_change_the_run() -> None:
 @pytest.mark.parametrize(
     ("call", "needle"),
     [
-        (lambda: hydroarm.evaluate("fteso-pid"), "fteso-pid"),
+        (lambda: hydroarm.evaluate("fteso-pi"), "fteso-pi"),
         (lambda: hydroarm.evaluate(gain=3.0), "gain"),
         (lambda: hydroarm.evaluate(dt_ctrl=-1e-4), "dt_ctrl"),
         (lambda: hydroarm.evaluate(duration=float("nan")), "duration"),
@@ -123,8 +123,41 @@ def test_bad_configuration_raises_config_error_naming_it(call: object, needle: s
 def test_list_baselines_starts_with_the_paper_five() -> None:
     names = hydroarm.list_baselines()
     assert tuple(names[:5]) == hydroarm.PAPER_BASELINES
-    assert len(names) == len(set(names)) == 18
+    # Observers eso, fteso-ref29, fteso, none × laws gftsmc, smc, ftsmc, pd,
+    # pid, ctc × limited or not.
+    assert len(names) == len(set(names)) == 4 * 6 * 2
     assert "fteso-ref29-gftsmc" in names
+    assert set(hydroarm.CLASSICAL_BASELINES) <= set(names)
+    assert "none-gftsmc-unlimited" in names
+
+
+@pytest.mark.parametrize("name", hydroarm.CLASSICAL_BASELINES)
+def test_classical_baselines_track_the_paper_scenario(name: str) -> None:
+    r = hydroarm.evaluate(name, duration=2.0)
+    assert not r.diverged
+    e = r.metrics(t0=1.0)["tracking_mean_abs"]
+    # Loose bounds, justified in crates/hydroarm-env/tests/paper.rs.
+    assert max(e) < (1e-3 if name.startswith("fteso-") else 5e-2), e
+    if name.startswith("none-"):
+        np.testing.assert_array_equal(r.traces["xhat3"], 0.0)
+
+
+def test_classical_params_reach_the_law_and_bad_gains_are_refused() -> None:
+    base = hydroarm.evaluate("fteso-pd", duration=0.05)
+    softer = hydroarm.evaluate(
+        "fteso-pd", duration=0.05, classical_params={"pd": {"kp": [100.0, 30.0]}}
+    )
+    assert not np.array_equal(base.traces["tau"], softer.traces["tau"])
+    gains, default = (r.config["baseline"]["classical_params"] for r in (softer, base))
+    assert gains["pd"]["kp"] == [100.0, 30.0]
+    # Only the PD gains were given: the defaults fill the rest.
+    assert gains["pd"]["kd"] == default["pd"]["kd"] and gains["pid"] == default["pid"]
+    with pytest.raises(hydroarm.ConfigError, match=r"pid.integral_limit\[1\]` = -1"):
+        hydroarm.evaluate(
+            "none-pid", duration=0.05, classical_params={"pid": {"integral_limit": [1.0, -1.0]}}
+        )
+    with pytest.raises(hydroarm.ConfigError, match=r"ctc.kd\[0\]` = -3"):
+        hydroarm.evaluate("none-ctc", duration=0.05, classical_params={"ctc": {"kd": [-3.0, 1]}})
 
 
 def test_continuous_disturbance_changes_the_run_and_needs_a_smooth_one() -> None:

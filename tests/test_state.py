@@ -78,6 +78,23 @@ def test_a_restored_state_continues_bit_for_bit_across_episode_ends() -> None:
     assert_same(roll(other, 25, 60), expected)
 
 
+def test_a_pid_baselines_integral_is_part_of_the_state() -> None:
+    env = TrackingEnv(control="residual", baseline="none-pid", **VARIED)
+    env.reset(seed=5)
+    roll(env, 0, 25)
+    state = env.get_state()
+    expected = roll(env, 25, 60)
+    other = TrackingEnv(control="residual", baseline="none-pid", **VARIED)
+    other.reset(seed=999)
+    other.set_state(state)
+    assert_same(roll(other, 25, 60), expected)
+    # A reset starts the integral at zero again: the same as a fresh environment.
+    env.reset(seed=5)
+    fresh = TrackingEnv(control="residual", baseline="none-pid", **VARIED)
+    fresh.reset(seed=5)
+    assert_same(roll(env, 0, 30), roll(fresh, 0, 30))
+
+
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_pickled_and_deep_copied_environments_keep_their_episode(how: str) -> None:
     env = TrackingEnv(control="residual", **VARIED)

@@ -26,6 +26,7 @@ from hydroarm._native import (
 )
 from hydroarm.envs import EnvState, TrackingEnv, TrackingVectorEnv
 from hydroarm.evaluate import (
+    CLASSICAL_BASELINES,
     PAPER_BASELINES,
     EvaluationResult,
     evaluate,
@@ -33,6 +34,7 @@ from hydroarm.evaluate import (
 )
 
 __all__ = [
+    "CLASSICAL_BASELINES",
     "PAPER_BASELINES",
     "ActionError",
     "BusyError",

@@ -19,6 +19,7 @@ from hydroarm.envs.common import METRIC_NAMES
 from hydroarm.envs.config import to_native_json
 
 __all__ = [
+    "CLASSICAL_BASELINES",
     "METRIC_NAMES",
     "PAPER_BASELINES",
     "EvaluationResult",
@@ -37,13 +38,27 @@ PAPER_BASELINES: tuple[str, ...] = (
 )
 """The five configurations compared in the paper, in its order."""
 
+CLASSICAL_BASELINES: tuple[str, ...] = (
+    "fteso-pd",
+    "fteso-pid",
+    "fteso-ctc",
+    "none-pd",
+    "none-pid",
+    "none-ctc",
+)
+"""The classical PD, PID and computed-torque baselines, with the FTESO's
+disturbance compensation and without a disturbance observer (docs/model.md
+§10.5–§10.9)."""
+
 # The keyword options that configure the baseline itself.
-_BASELINE_OPTIONS = ("observer_params", "law_params", "limiter", "velocity")
+_BASELINE_OPTIONS = ("observer_params", "law_params", "classical_params", "limiter", "velocity")
 
 
 def list_baselines() -> list[str]:
     """Every baseline name: the paper's five, then every other
-    ``<observer>-<law>[-unlimited]`` combination."""
+    ``<observer>-<law>[-unlimited]`` combination (observers ``eso``,
+    ``fteso-ref29``, ``fteso``, ``none``; laws ``gftsmc``, ``smc``, ``ftsmc``,
+    ``pd``, ``pid``, ``ctc``)."""
     return _native.list_baselines()
 
 
@@ -144,8 +159,11 @@ def evaluate(
             instead of holding it over each control period (smooth
             disturbances only: none, paper, sines, bias).
         **options: baseline options: ``velocity`` (``"xhat1_dot"`` or
-            ``"xhat2"``), ``observer_params``, ``law_params``, ``limiter``
-            (mappings of their fields).
+            ``"xhat2"``), ``observer_params``, ``law_params`` (the sliding-mode
+            laws'), ``classical_params`` (``{"pd": {"kp", "kd"}, "pid": {"kp",
+            "ki", "kd", "integral_limit"}, "ctc": {"kp", "kd"}}``, each a pair
+            per joint), ``limiter`` (mappings of their fields, merged into the
+            defaults).
 
     Raises:
         ConfigError: an unknown name or option, or an invalid value; the

@@ -53,6 +53,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     residual_scale: float
     observer_params: Mapping[str, Any]
     law_params: Mapping[str, Any]
+    classical_params: Mapping[str, Any]
     limiter: Mapping[str, Any]
     velocity: Literal["xhat1_dot", "xhat2"]
     reference: Mapping[str, Any]

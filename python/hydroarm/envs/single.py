@@ -168,8 +168,10 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``residual_scale`` (5 N·m); the baseline's parameters
       ``observer_params`` (``k1, k2, k3``, ``alpha1..3``, ``eta1..3``),
       ``law_params`` (``k1, k2`` per joint, ``p, q``, ``epsilon``, ``psi``,
-      ``varpi``) and ``limiter`` (``mu``, ``phi_max``), each merged into the
-      paper's values; ``velocity`` (``"xhat1_dot"`` or ``"xhat2"``).
+      ``varpi``), ``classical_params`` (the ``pd``, ``pid``, ``ctc`` laws'
+      ``kp``, ``kd``, PID's ``ki`` and ``integral_limit``, per joint) and
+      ``limiter`` (``mu``, ``phi_max``), each merged into the defaults;
+      ``velocity`` (``"xhat1_dot"`` or ``"xhat2"``).
     * ``reference``, ``disturbance``: the scenario generators (tagged by
       ``"kind"``); ``sensor_noise`` (rad); ``continuous_disturbance``
       (evaluate a smooth disturbance at the RK4 stage times, default False).
