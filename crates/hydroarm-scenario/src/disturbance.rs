@@ -17,7 +17,9 @@
 //! - `sum`: the sum of its terms.
 //!
 //! [`Disturbance::sample`] is called at non-decreasing times (the control
-//! ticks; the value is held between them). It never allocates, and sampling
+//! ticks; the value is held between them). [`Disturbance::onsets_in`] counts
+//! the impulse events in a time interval, for the recovery metric
+//! (docs/model.md §13). It never allocates, and sampling
 //! the same time twice gives the same value. The Ornstein–Uhlenbeck noise
 //! owns a generator derived from the build generator, so a built disturbance
 //! is reproducible on its own; its realisation is a function of the seed and
@@ -313,6 +315,19 @@ impl Disturbance {
         }
     }
 
+    /// Number of impulse events (contact loads, steps and pulses alike) with
+    /// onset time in `(after, until]`; zero for every other kind. A tick at
+    /// `t_k` samples the events up to `t_k`, so the events of
+    /// `(t_{k−1}, t_k]` first act at tick `k`. Stateless.
+    #[inline]
+    pub fn onsets_in(&self, after: f64, until: f64) -> u32 {
+        match self {
+            Self::Impulses(i) => i.onsets_in(after, until),
+            Self::Sum(terms) => terms.iter().map(|term| term.onsets_in(after, until)).sum(),
+            _ => 0,
+        }
+    }
+
     /// Whether the disturbance is a smooth function of time alone (no noise,
     /// no jumps), so that evaluating it at the RK4 stage times is meaningful.
     pub fn is_smooth(&self) -> bool {
@@ -394,6 +409,8 @@ pub struct Impulses {
     values: Vec<Vector2<f64>>,
     /// Number of events drawn.
     events: usize,
+    /// Onset time of every event, non-decreasing.
+    onsets: Vec<f64>,
     /// Index of the interval found last (a hint).
     cursor: usize,
 }
@@ -410,6 +427,7 @@ impl Impulses {
         // (time, change, +1 pulse start / −1 pulse end / 0 step)
         let mut changes: Vec<(f64, Vector2<f64>, i8)> = Vec::new();
         let mut events = 0;
+        let mut onsets = Vec::new();
         if c.rate > 0.0 {
             let mut t = 0.0;
             loop {
@@ -419,6 +437,7 @@ impl Impulses {
                     break;
                 }
                 events += 1;
+                onsets.push(t);
                 let amp = Vector2::new(uniform(rng, c.amplitude), uniform(rng, c.amplitude));
                 let step: f64 = rng.random();
                 if step < c.step_probability {
@@ -455,6 +474,7 @@ impl Impulses {
             times,
             values,
             events,
+            onsets,
             cursor: 0,
         })
     }
@@ -462,6 +482,23 @@ impl Impulses {
     /// Number of load events drawn over the build duration.
     pub fn event_count(&self) -> usize {
         self.events
+    }
+
+    /// Number of events with onset in `(after, until]`.
+    #[inline]
+    pub fn onsets_in(&self, after: f64, until: f64) -> u32 {
+        match self.onsets.last() {
+            // The common case: every event is past (or there is none).
+            None => 0,
+            Some(&last) if last <= after => 0,
+            _ => {
+                let first = self.onsets.partition_point(|&s| s <= after);
+                self.onsets[first..]
+                    .iter()
+                    .take_while(|&&s| s <= until)
+                    .count() as u32
+            }
+        }
     }
 
     /// The load at `t`.
@@ -706,6 +743,70 @@ mod tests {
         assert_eq!(last, d.event_count() as f64);
         // After the build duration, the value is held.
         assert_eq!(d.sample(1e6)[1], last);
+    }
+
+    #[test]
+    fn onsets_tile_the_ticks_and_first_act_at_their_tick() {
+        let cfg = ImpulsesConfig {
+            rate: 3.0,
+            step_probability: 0.5,
+            ..Default::default()
+        };
+        let mut d =
+            Disturbance::Impulses(Impulses::draw(&cfg, 20.0, &mut stream_rng(7, 0)).unwrap());
+        let Disturbance::Impulses(i) = &d else {
+            unreachable!()
+        };
+        let (events, onsets) = (i.event_count(), i.onsets.clone());
+        assert!(events > 20 && onsets.len() == events);
+        let dt = 1e-3;
+        let mut total = 0;
+        let mut last = Vector2::zeros();
+        for k in 0..=20_000u64 {
+            let t = k as f64 * dt;
+            let after = if k == 0 {
+                f64::NEG_INFINITY
+            } else {
+                (k - 1) as f64 * dt
+            };
+            let n = d.onsets_in(after, t);
+            let want = onsets.iter().filter(|&&s| s > after && s <= t).count() as u32;
+            assert_eq!(n, want, "tick {k}");
+            let now = d.sample(t);
+            // A new event changes the load at its tick (the amplitudes are
+            // continuous, so an exact cancellation has probability zero).
+            if n > 0 {
+                assert_ne!(now, last, "tick {k}");
+            }
+            last = now;
+            total += n as usize;
+        }
+        assert_eq!(total, events);
+        // Sums count every term's events; other kinds have none.
+        let sum = DisturbanceConfig::Sum {
+            terms: vec![
+                DisturbanceConfig::Impulses(cfg),
+                DisturbanceConfig::Paper {},
+                DisturbanceConfig::Impulses(cfg),
+            ],
+        }
+        .build(20.0, &mut stream_rng(7, 0))
+        .unwrap();
+        let Disturbance::Sum(terms) = &sum else {
+            unreachable!()
+        };
+        let each: u32 = terms.iter().map(|t| t.onsets_in(-1.0, 20.0)).sum();
+        assert!(each > 40);
+        assert_eq!(sum.onsets_in(-1.0, 20.0), each);
+        for cfg in kinds().iter().filter(|c| {
+            !matches!(
+                c,
+                DisturbanceConfig::Impulses(_) | DisturbanceConfig::Sum { .. }
+            )
+        }) {
+            let d = cfg.build(20.0, &mut stream_rng(0, 0)).unwrap();
+            assert_eq!(d.onsets_in(f64::NEG_INFINITY, 20.0), 0);
+        }
     }
 
     #[test]

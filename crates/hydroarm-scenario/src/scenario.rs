@@ -111,6 +111,13 @@ impl Scenario {
         self.reference.sample(t)
     }
 
+    /// Number of impulse events of the disturbance with onset in
+    /// `(after, until]` ([`Disturbance::onsets_in`]).
+    #[inline]
+    pub fn impulse_onsets(&self, after: f64, until: f64) -> u32 {
+        self.disturbance.onsets_in(after, until)
+    }
+
     /// The disturbance torque at `t` (non-decreasing from call to call).
     #[inline]
     pub fn sample_disturbance(&mut self, t: f64) -> Vector2<f64> {
