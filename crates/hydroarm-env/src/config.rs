@@ -9,6 +9,7 @@ use hydroarm_scenario::{DisturbanceConfig, ReferenceConfig, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, check_in, invalid, Result};
+use crate::recovery::RecoveryConfig;
 
 /// How the agent's action becomes the commanded torque.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -261,6 +262,9 @@ pub struct EnvConfig {
     pub reward: RewardConfig,
     /// An episode terminates when any `|θd − θ|` exceeds this (rad).
     pub max_error: f64,
+    /// When an impulse counts as recovered from, for the episode metrics
+    /// (docs/model.md §13).
+    pub recovery: RecoveryConfig,
     /// Autoreset mode.
     pub autoreset: Autoreset,
     /// Threads stepping the batch: 0 (the default) chooses from the batch's
@@ -299,6 +303,7 @@ impl Default for EnvConfig {
             observation: ObservationConfig::default(),
             reward: RewardConfig::default(),
             max_error: 1.0,
+            recovery: RecoveryConfig::default(),
             autoreset: Autoreset::NextStep,
             num_threads: 0,
             instruction_set: InstructionSet::Auto,
@@ -366,7 +371,8 @@ impl EnvConfig {
     /// `max_error` in (0, 100] rad, the observation scales in [1e-9, 1e9],
     /// `reward.e_scale` in [1e-9, 1e3] rad, `reward.w_u` and `reward.w_da` in
     /// [0, 1e6], `initial_state.theta` within ±2π rad and
-    /// `initial_state.theta_dot` within ±100 rad/s; the plant, nominal model,
+    /// `initial_state.theta_dot` within ±100 rad/s, `recovery.tolerance` in
+    /// (0, 100] rad, `recovery.hold` in [0, 1e5] s; the plant, nominal model,
     /// baseline parameters and scenario generators by their own validation.
     pub fn validate(&self) -> Result<()> {
         crate::tick::check_loop_fields(self.dt_ctrl, self.n_sub, self.sensor_noise)?;
@@ -397,6 +403,7 @@ impl EnvConfig {
             self.max_error > 0.0 && self.max_error <= 100.0,
             "must be in (0, 100] rad",
         )?;
+        self.recovery.validate()?;
         let o = &self.observation;
         for (field, v) in [
             ("observation.error_scale", o.error_scale),

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check, invalid, Result};
 use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::recovery::RecoveryConfig;
 use crate::tick::{
     check_loop_fields, final_record, tick, Block, Drive, Lane, LoopSettings, TickRecord,
 };
@@ -42,6 +43,8 @@ pub struct EvaluateConfig {
     /// Evaluate the disturbance at the RK4 stage times (smooth disturbances
     /// only) instead of holding it over each control period.
     pub continuous_disturbance: bool,
+    /// When an impulse counts as recovered from (docs/model.md §13).
+    pub recovery: RecoveryConfig,
 }
 
 impl Default for EvaluateConfig {
@@ -57,6 +60,7 @@ impl Default for EvaluateConfig {
             sensor_noise: 0.0,
             initial_state: [0.0; 4],
             continuous_disturbance: false,
+            recovery: RecoveryConfig::default(),
         }
     }
 }
@@ -86,7 +90,7 @@ impl EvaluateConfig {
         for (i, v) in self.initial_state.iter().enumerate() {
             check(&format!("initial_state[{i}]"), *v, true, "")?;
         }
-        Ok(())
+        self.recovery.validate()
     }
 }
 
@@ -101,6 +105,11 @@ pub struct Traces {
     /// Per-tick vectors, by name: `theta, theta_dot, theta_d, theta_d_dot,
     /// theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau`.
     pub columns: Vec<(&'static str, Vec<f64>)>,
+    /// The sample index of every impulse event's first tick (repeated if
+    /// several start at one tick), increasing.
+    pub onsets: Vec<usize>,
+    /// The recovery rule of [`Traces::metrics`].
+    pub recovery: RecoveryConfig,
 }
 
 /// Names of the vector traces, in [`Traces::columns`] order.
@@ -121,7 +130,7 @@ pub const TRACE_NAMES: [&str; 12] = [
 
 impl Traces {
     /// Room for `n` samples; [`Traces::finish`] trims the columns to the samples pushed.
-    fn with_len(n: usize, dt_ctrl: f64) -> Self {
+    fn with_len(n: usize, dt_ctrl: f64, recovery: RecoveryConfig) -> Self {
         Self {
             dt_ctrl,
             t: Vec::with_capacity(n),
@@ -129,6 +138,8 @@ impl Traces {
                 .iter()
                 .map(|&name| (name, vec![0.0; 2 * n]))
                 .collect(),
+            onsets: Vec::new(),
+            recovery,
         }
     }
 
@@ -141,6 +152,10 @@ impl Traces {
     }
 
     fn push(&mut self, r: &TickRecord) {
+        for _ in 0..r.onsets {
+            // Rare (a few events per run): not worth reserving for.
+            self.onsets.push(self.t.len());
+        }
         self.t.push(r.t);
         let values = [
             r.state.theta,
@@ -182,7 +197,8 @@ impl Traces {
         self.t.is_empty()
     }
 
-    /// The metrics over the samples with `t ≥ t0` (up to rounding of `t0` to a tick).
+    /// The metrics over the samples with `t ≥ t0` (up to rounding of `t0` to
+    /// a tick); the recovery time covers the impulses with onset among them.
     pub fn metrics(&self, t0: f64) -> Metrics {
         let first = ((t0 / self.dt_ctrl).ceil().max(0.0) as usize).min(self.len());
         let col = |name| self.get(name).expect("every trace is recorded");
@@ -194,8 +210,14 @@ impl Traces {
             col("x3"),
             col("tau"),
         );
+        let rule = self.recovery.rule(self.dt_ctrl);
+        let mut onsets = self.onsets.iter().skip_while(|&&i| i < first).peekable();
         let mut acc = MetricsAccumulator::default();
         for k in first..self.len() {
+            let mut count = 0;
+            while onsets.next_if_eq(&&k).is_some() {
+                count += 1;
+            }
             let pair = |v: &[f64]| [v[2 * k], v[2 * k + 1]];
             let diff = |a: &[f64], b: &[f64]| [a[2 * k] - b[2 * k], a[2 * k + 1] - b[2 * k + 1]];
             acc.add(
@@ -206,8 +228,10 @@ impl Traces {
                     observer_disturbance: diff(xhat3, x3),
                     tau: pair(tau),
                     theta_dot: pair(theta_dot),
+                    onsets: count,
                 },
                 self.dt_ctrl,
+                &rule,
             );
         }
         acc.finish()
@@ -238,7 +262,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         &scenario.disturbance,
     )?;
     let ticks = config.ticks();
-    let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl);
+    let mut traces = Traces::with_len(ticks as usize + 1, config.dt_ctrl, config.recovery);
     let model = *plant.model();
     let lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);
     let mut block = Block::<1>::gather(&[lane]);

@@ -4,7 +4,8 @@
 //! - [`tick`]: the one control tick of docs/model.md §11 (measure, observe,
 //!   command, limit, observer step, plant RK4), shared by everything below.
 //! - [`evaluate()`]: a baseline on a scenario, with traces and the metrics of
-//!   docs/model.md §13 (the paper's experiment).
+//!   docs/model.md §13 (the paper's experiment); [`recovery`]: the
+//!   disturbance recovery time among them.
 //! - [`VecEnv`]: N environments stepped together, direct or residual control
 //!   over a baseline, with observations, rewards, termination, autoreset and
 //!   episode metrics.
@@ -14,6 +15,7 @@ mod config;
 mod error;
 mod evaluate;
 mod metrics;
+pub mod recovery;
 pub mod tick;
 mod vec_env;
 
@@ -24,6 +26,7 @@ pub use config::{
 pub use error::{EnvError, Result};
 pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};
 pub use metrics::{Metrics, MetricsAccumulator, MetricsLanes, Sample, SampleLanes};
+pub use recovery::{RecoveryConfig, RecoveryRule, RECOVERY_CAPACITY};
 pub use vec_env::{
     Buffers, Divergence, EnvSnapshot, Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
     RENDER_WIDTH, REWARD_TERMS, THREAD_CAP_VARIABLES,

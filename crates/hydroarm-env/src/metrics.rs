@@ -4,11 +4,14 @@
 //! before their update at that tick. Per joint: mean, RMS and max of
 //! `|θd − θ|` and of the observer errors `x̂1 − θ`, `x̂2 − θ̇`, `x̂3 − x3`;
 //! peak `|τ|`, RMS `τ`, control energy `∫ |τ θ̇| dt` and the chattering index
-//! `RMS(Δτ / dt_ctrl)` over consecutive samples.
+//! `RMS(Δτ / dt_ctrl)` over consecutive samples; the disturbance recovery
+//! time of [`crate::recovery`].
 
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
+
+use crate::recovery::{RecoveryLanes, RecoveryRule};
 
 /// Mean, RMS and max of `|x|` over the samples, per lane.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -79,6 +82,8 @@ pub struct Sample {
     pub tau: [f64; 2],
     /// Joint rates `θ̇`.
     pub theta_dot: [f64; 2],
+    /// Impulse events of the disturbance that first act at this tick.
+    pub onsets: u32,
 }
 
 /// [`Sample`]s of `L` lanes.
@@ -96,6 +101,8 @@ pub struct SampleLanes<const L: usize> {
     pub tau: Pair<L>,
     /// Joint rates `θ̇`.
     pub theta_dot: Pair<L>,
+    /// Impulse events of the disturbance that first act at this tick.
+    pub onsets: [u32; L],
 }
 
 impl From<&Sample> for SampleLanes<1> {
@@ -108,6 +115,7 @@ impl From<&Sample> for SampleLanes<1> {
             observer_disturbance: p(s.observer_disturbance),
             tau: p(s.tau),
             theta_dot: p(s.theta_dot),
+            onsets: [s.onsets],
         }
     }
 }
@@ -131,6 +139,7 @@ pub struct MetricsLanes<const L: usize> {
     has_last: Mask<L>,
     #[serde(with = "BigArray")]
     dt: [f64; L],
+    recovery: RecoveryLanes<L>,
 }
 
 impl<const L: usize> Default for MetricsLanes<L> {
@@ -148,14 +157,20 @@ impl<const L: usize> Default for MetricsLanes<L> {
             last_tau: [Lanes::splat(0.0); 2],
             has_last: Mask::splat(false),
             dt: [0.0; L],
+            recovery: RecoveryLanes::default(),
         }
     }
 }
 
 impl<const L: usize> MetricsLanes<L> {
-    /// Adds one control tick of length `dt` in the lanes of `on`.
+    /// Adds one control tick of length `dt` in the lanes of `on`; `recovery`
+    /// is the recovery rule at that `dt`.
     #[inline(always)]
-    pub fn add(&mut self, s: &SampleLanes<L>, dt: f64, on: Mask<L>) {
+    pub fn add(&mut self, s: &SampleLanes<L>, dt: f64, recovery: &RecoveryRule, on: Mask<L>) {
+        // Sample `count[l]` of each lane (counted from 0) for the recovery time.
+        let tracking = [s.tracking[0].0, s.tracking[1].0];
+        self.recovery
+            .add(&tracking, &s.onsets, &self.count, recovery, on.0);
         for l in 0..L {
             if on.0[l] {
                 self.count[l] += 1;
@@ -199,6 +214,7 @@ impl<const L: usize> MetricsLanes<L> {
         }
         self.has_last.0[l] = from.has_last.0[k];
         self.dt[l] = from.dt[k];
+        self.recovery.copy_lane(l, &from.recovery, k);
     }
 
     /// Packs `accumulators` into the first lanes.
@@ -223,10 +239,12 @@ impl<const L: usize> MetricsLanes<L> {
 pub struct MetricsAccumulator(MetricsLanes<1>);
 
 impl MetricsAccumulator {
-    /// Adds one control tick of length `dt`.
+    /// Adds one control tick of length `dt`; `recovery` is the recovery
+    /// rule at that `dt`.
     #[inline]
-    pub fn add(&mut self, s: &Sample, dt: f64) {
-        self.0.add(&SampleLanes::from(s), dt, Mask::splat(true));
+    pub fn add(&mut self, s: &Sample, dt: f64, recovery: &RecoveryRule) {
+        self.0
+            .add(&SampleLanes::from(s), dt, recovery, Mask::splat(true));
     }
 
     /// Number of samples so far.
@@ -246,6 +264,7 @@ impl MetricsAccumulator {
             &m.observer_disturbance,
         );
         let dt = m.dt[0].max(f64::MIN_POSITIVE);
+        let (impulses, recovery) = m.recovery.finish(m.count[0], m.dt[0]);
         Metrics {
             samples: m.count[0],
             tracking_mean_abs: t.mean(n),
@@ -264,12 +283,18 @@ impl MetricsAccumulator {
             rms_torque: m.torque.rms(n),
             energy: [m.energy[0].0[0], m.energy[1].0[0]],
             chattering: [0, 1].map(|j| (m.chatter_sq[j].0[0] / pairs).sqrt() / dt),
+            recovery_mean: recovery.map(|r| r.mean),
+            recovery_max: recovery.map(|r| r.max),
+            recovery_unrecovered: recovery.map(|r| r.unrecovered),
+            recovery_impulses: [impulses as f64; 2],
+            recovery_overflow: recovery.map(|r| r.overflow),
         }
     }
 }
 
-/// The metrics of docs/model.md §13, each per joint.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+/// The metrics of docs/model.md §13, each per joint. Two are equal when
+/// every figure has the same bits (a NaN, no impulse, equals itself).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct Metrics {
     /// Number of samples (control ticks).
     pub samples: u64,
@@ -305,11 +330,31 @@ pub struct Metrics {
     pub energy: [f64; 2],
     /// Chattering index: RMS of `Δτ / dt_ctrl` (N·m/s).
     pub chattering: [f64; 2],
+    /// Mean disturbance recovery time over the measured impulses (s); NaN
+    /// without one ([`crate::recovery`]).
+    pub recovery_mean: [f64; 2],
+    /// Longest recovery time (s); NaN without a measured impulse.
+    pub recovery_max: [f64; 2],
+    /// Impulses not recovered from when the samples end (counted in the mean
+    /// and max as the rest of the samples).
+    pub recovery_unrecovered: [f64; 2],
+    /// Impulse events with onset at a sample (the same for both joints).
+    pub recovery_impulses: [f64; 2],
+    /// Impulses not measured: the joint's ring of [`crate::RECOVERY_CAPACITY`]
+    /// was full.
+    pub recovery_overflow: [f64; 2],
+}
+
+impl PartialEq for Metrics {
+    fn eq(&self, other: &Self) -> bool {
+        let bits = |m: &Metrics| m.entries().map(|(_, v)| v.map(f64::to_bits));
+        self.samples == other.samples && bits(self) == bits(other)
+    }
 }
 
 impl Metrics {
     /// Every per-joint metric by name, in a fixed order.
-    pub fn entries(&self) -> [(&'static str, [f64; 2]); 16] {
+    pub fn entries(&self) -> [(&'static str, [f64; 2]); 21] {
         [
             ("tracking_mean_abs", self.tracking_mean_abs),
             ("tracking_rms", self.tracking_rms),
@@ -333,6 +378,11 @@ impl Metrics {
             ("rms_torque", self.rms_torque),
             ("energy", self.energy),
             ("chattering", self.chattering),
+            ("recovery_mean", self.recovery_mean),
+            ("recovery_max", self.recovery_max),
+            ("recovery_unrecovered", self.recovery_unrecovered),
+            ("recovery_impulses", self.recovery_impulses),
+            ("recovery_overflow", self.recovery_overflow),
         ]
     }
 }
@@ -355,6 +405,7 @@ mod tests {
                     ..Default::default()
                 },
                 0.5,
+                &crate::RecoveryConfig::default().rule(0.5),
             );
         }
         let m = acc.finish();

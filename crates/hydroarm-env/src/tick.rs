@@ -236,6 +236,8 @@ pub struct TickRecord {
     pub tau_w: Vector2<f64>,
     /// The applied torque `τ`.
     pub tau: Vector2<f64>,
+    /// Impulse events of the disturbance that first act at this tick.
+    pub onsets: u32,
 }
 
 /// What a block's tick saw, lane by lane (see [`TickRecord`]).
@@ -263,6 +265,9 @@ pub struct BlockRecord<const L: usize> {
     pub tau: Pair<L>,
     /// Lanes whose plant and observer stayed finite.
     pub finite: Mask<L>,
+    /// Impulse events of the disturbance that first act at this tick
+    /// (onset in `(t_{k−1}, t_k]`; docs/model.md §13).
+    pub onsets: [u32; L],
 }
 
 fn vector<const L: usize>(p: &Pair<L>, l: usize) -> Vector2<f64> {
@@ -288,6 +293,7 @@ impl<const L: usize> BlockRecord<L> {
             tau_w_baseline: v(&self.tau_w_baseline),
             tau_w: v(&self.tau_w),
             tau: v(&self.tau),
+            onsets: self.onsets[l],
         }
     }
 
@@ -303,6 +309,7 @@ impl<const L: usize> BlockRecord<L> {
             observer_disturbance: diff(&self.xhat.xhat3, &self.x3),
             tau: self.tau,
             theta_dot: s.theta_dot,
+            onsets: self.onsets,
         }
     }
 }
@@ -321,12 +328,14 @@ fn control<const L: usize>(
     let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
     let mut reference = [[Lanes::splat(0.0); 2]; 3];
     let mut d = [Lanes::splat(0.0); 2];
+    let mut onsets = [0; L];
     for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
         if !alive.0[l] {
             continue;
         }
         let r = scenario.sample_reference(t.0[l]);
         let dl = scenario.sample_disturbance(t.0[l]);
+        onsets[l] = scenario.impulse_onsets(previous_tick_time(block.tick[l], settings), t.0[l]);
         for j in 0..2 {
             reference[0][j].0[l] = r.theta_d[j];
             reference[1][j].0[l] = r.theta_d_dot[j];
@@ -356,8 +365,19 @@ fn control<const L: usize>(
         tau_w,
         tau,
         finite: Mask::splat(true),
+        onsets,
     };
     (record, command)
+}
+
+/// `t_{k−1}` for tick `k`, `−∞` for tick 0: the events of `(t_{k−1}, t_k]`
+/// first act at tick `k`.
+#[inline(always)]
+fn previous_tick_time(tick: u64, settings: &LoopSettings) -> f64 {
+    match tick {
+        0 => f64::NEG_INFINITY,
+        k => (k - 1) as f64 * settings.dt_ctrl,
+    }
 }
 
 /// One full control tick of the lanes in `alive`; advances each of them by

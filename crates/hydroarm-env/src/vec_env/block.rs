@@ -199,7 +199,7 @@ impl<const W: usize> Frames<'_, W> {
                 block,
             );
             let sample = record.samples();
-            acc.add(&sample, dt, alive);
+            acc.add(&sample, dt, &shared.recovery, alive);
             for j in 0..2 {
                 let t = totals.abs_e[j] + sample.tracking[j].abs();
                 totals.abs_e[j] = alive.select(t, totals.abs_e[j]);

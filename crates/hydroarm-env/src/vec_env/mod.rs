@@ -47,6 +47,7 @@ pub use threads::THREAD_CAP_VARIABLES;
 use crate::config::{Autoreset, EnvConfig, InstructionSet};
 use crate::error::{EnvError, Result};
 use crate::metrics::Metrics;
+use crate::recovery::RecoveryRule;
 use crate::tick::{LoopSettings, BLOCK};
 use batch::{run_split, Batch, Parts, Slots};
 use block::{step_block, NARROW_MAX};
@@ -59,6 +60,8 @@ pub(super) struct Shared {
     pub(super) scenario: ScenarioConfig,
     pub(super) baseline: Baseline,
     pub(super) settings: LoopSettings,
+    /// The recovery rule of the episode metrics at `dt_ctrl`.
+    pub(super) recovery: RecoveryRule,
     pub(super) episode_steps: u64,
     pub(super) obs_dim: usize,
     pub(super) phi: f64,
@@ -187,6 +190,7 @@ impl VecEnv {
         };
         let shared = Shared {
             settings,
+            recovery: config.recovery.rule(config.dt_ctrl),
             episode_steps: config.episode_steps(),
             phi: config.limiter.phi_max,
             obs_dim,
