@@ -62,6 +62,10 @@ TABLE_METRICS: tuple[str, ...] = (
     "chattering",
 )
 
+RECOVERY_METRICS: tuple[str, ...] = ("recovery_mean", "recovery_max")
+"""The disturbance recovery times (s, per joint; docs/model.md §13). An episode
+without an impulse reports NaN; the summaries average over the episodes with one."""
+
 # Keys of a run configuration besides the algorithm's own hyperparameters.
 META_KEYS: dict[str, str] = {
     "algo": "ppo, sac or td3",
@@ -353,6 +357,25 @@ def summarize(episodes: Sequence[Episode]) -> dict[str, Any]:
     energy = [sum(e.metrics["energy"]) for e in episodes]
     m, h = mean_ci(energy)
     out["energy_total"] = {"mean": m, "ci95": h}
+    out.update(summarize_recovery(episodes))
+    return out
+
+
+def summarize_recovery(episodes: Sequence[Episode]) -> dict[str, Any]:
+    """The recovery times per joint over the episodes that had an impulse (NaN
+    values skipped; ``"episodes"`` counts those used), and the total impulses
+    and unrecovered impulses. Episodes without the keys count as without impulses."""
+    out: dict[str, Any] = {}
+    for name in RECOVERY_METRICS:
+        per_joint = []
+        for j in range(2):
+            values = [e.metrics.get(name, [math.nan] * 2)[j] for e in episodes]
+            finite = [v for v in values if math.isfinite(v)]
+            m, h = mean_ci(finite)
+            per_joint.append({"mean": m, "ci95": h, "values": values, "episodes": len(finite)})
+        out[name] = per_joint
+    for name in ("recovery_unrecovered", "recovery_impulses"):
+        out[name] = [int(sum(e.metrics.get(name, [0, 0])[j] for e in episodes)) for j in range(2)]
     return out
 
 
@@ -395,4 +418,6 @@ def summarize_seeds(runs: Sequence[Sequence[Episode]]) -> dict[str, Any]:
     out["tracking_mean_abs_joints"] = {"mean": m, "ci95": h}
     m, h = mean_ci_seeds(grid(lambda e: sum(e.metrics["energy"])))
     out["energy_total"] = {"mean": m, "ci95": h}
+    # Recovery times: pooled over seeds and episodes (not every episode has one).
+    out.update(summarize_recovery([e for r in runs for e in r]))
     return out

@@ -24,6 +24,11 @@ it (rtol 1e-10: the same ticks, summed in another order; see
 env draws the plant before the first noise sample and ``evaluate`` has no
 randomisation.
 
+Besides the tracking, torque, energy and chattering figures, every table has the
+disturbance recovery time (docs/model.md §13) per joint: its mean and max over
+the episodes that had an impulse (``–`` where none had; ``paper`` has none), and
+the impulses not recovered from within their episode out of all impulses.
+
 Examples::
 
     python agents/evaluate.py runs/sac_residual --sets paper tracking hard --episodes 20 \\
@@ -54,6 +59,7 @@ if __package__ in (None, ""):
 import hydroarm
 from agents.common import (
     ALGOS,
+    RECOVERY_METRICS,
     TABLE_METRICS,
     Episode,
     add_key_value_option,
@@ -385,19 +391,32 @@ METRIC_LABELS = {
     "peak_torque": "peak τ",
     "energy": "energy",
     "chattering": "chattering",
+    "recovery_mean": "recovery",
+    "recovery_max": "recovery max",
 }
+
+
+def _recovery_cells(s: Mapping[str, Any]) -> list[str]:
+    """The recovery columns of a row: mean and max per joint (s), unrecovered / impulses."""
+    cells = [_fmt(s[m][j]["mean"], s[m][j]["ci95"]) for m in RECOVERY_METRICS for j in range(2)]
+    unrecovered, impulses = s["recovery_unrecovered"], s["recovery_impulses"][0]
+    cells.append(f"{unrecovered[0]}/{unrecovered[1]} of {impulses}")
+    return cells
 
 
 def format_table(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: int) -> str:
     """One scenario set's table: a row per controller, mean ± 95 % CI per metric and joint."""
     width = max(len(k) for k in rows) + 2
-    cols = [f"{METRIC_LABELS[m]} j{j + 1}" for m in TABLE_METRICS for j in range(2)]
+    metrics = (*TABLE_METRICS, *RECOVERY_METRICS)
+    cols = [f"{METRIC_LABELS[m]} j{j + 1}" for m in metrics for j in range(2)]
+    cols.append("unrecovered j1/j2")
     lines = [
-        f"== {name}: {episodes} episodes, mean ± 95 % CI (t), rad / N·m / J / N·m/s ==",
+        f"== {name}: {episodes} episodes, mean ± 95 % CI (t), rad / N·m / J / N·m/s / s ==",
         "controller".ljust(width) + "  ".join(c.ljust(17) for c in cols) + "  diverged",
     ]
     for label, s in rows.items():
         cells = [_fmt(s[m][j]["mean"], s[m][j]["ci95"]) for m in TABLE_METRICS for j in range(2)]
+        cells += _recovery_cells(s)
         lines.append(
             label.ljust(width)
             + "  ".join(c.ljust(17) for c in cells)
@@ -418,6 +437,20 @@ def format_markdown(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: 
 
         return cell
 
+    def recovery(metric: str) -> Callable[[Any], str]:
+        def cell(s: Mapping[str, Any]) -> str:
+            if s[metric][0]["episodes"] == 0:
+                return "–"
+            return " / ".join(
+                f"{s[metric][j]['mean']:.3g} ± {s[metric][j]['ci95']:.2g}" for j in range(2)
+            )
+
+        return cell
+
+    def unrecovered(s: Mapping[str, Any]) -> str:
+        u = s["recovery_unrecovered"]
+        return f"{u[0]} / {u[1]} of {s['recovery_impulses'][0]}"
+
     def energy(s: Mapping[str, Any]) -> str:
         return f"{s['energy_total']['mean']:.2f} ± {s['energy_total']['ci95']:.2g}"
 
@@ -427,6 +460,9 @@ def format_markdown(name: str, rows: Mapping[str, Mapping[str, Any]], episodes: 
         ("peak τ j1 / j2 (N·m)", joints("peak_torque")),
         ("energy j1+j2 (J)", energy),
         ("chattering j1 / j2 (N·m/s)", joints("chattering")),
+        ("recovery j1 / j2 (s)", recovery("recovery_mean")),
+        ("recovery max j1 / j2 (s)", recovery("recovery_max")),
+        ("unrecovered j1 / j2", unrecovered),
         ("diverged", lambda s: f"{s['diverged']}/{s['episodes'] * s.get('seeds', 1)}"),
     ]
     lines = [

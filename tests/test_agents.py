@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -184,7 +185,8 @@ def test_evaluate_policy_runs_any_callable() -> None:
     base = agents_evaluate.run_set(
         "hard", agents_evaluate.zero_policy, 3, 5, control="residual", overrides={"duration": 0.2}
     )
-    assert [e["metrics"] for e in res["episodes"]] == [e.metrics for e in base]
+    # assert_equal: NaN (no impulse, recovery_*) equals NaN.
+    np.testing.assert_equal([e["metrics"] for e in res["episodes"]], [e.metrics for e in base])
     assert res["summary"]["episodes"] == 3
     assert res["summary"]["tracking_mean_abs"][0]["ci95"] > 0
 
@@ -249,7 +251,8 @@ def test_run_episodes_uses_one_seed_per_episode() -> None:
     zero = agents_evaluate.zero_policy
     a = run_episodes("hydroarm/Tracking-v0", kw, zero, [1, 2, 3], batch=2)
     b = run_episodes("hydroarm/Tracking-v0", kw, zero, [3, 2, 1], batch=3)
-    assert [e.metrics for e in a] == [e.metrics for e in reversed(b)]
+    # assert_equal: NaN (the recovery time without an impulse) equals NaN.
+    np.testing.assert_equal([e.metrics for e in a], [e.metrics for e in reversed(b)])
     assert a[0].metrics != a[1].metrics
 
 
@@ -304,3 +307,33 @@ def test_paired_ratios_compare_episode_by_episode() -> None:
     assert ratios["ref"]["error"][:3] == (1.0, 0.0, 0)
     text = agents_evaluate.format_paired("hard", "ref", ratios)
     assert "| half | 0.500 ± 0 (3/3) | 1.200 ± 0 (0/3) |" in text
+
+
+def test_recovery_columns_skip_episodes_without_impulses() -> None:
+    from agents.common import Episode, summarize
+
+    nan = math.nan
+    base = {name: [1.0, 2.0] for name in ("tracking_mean_abs", "tracking_rms", "peak_torque")}
+    base |= {"energy": [1.0, 1.0], "chattering": [1.0, 1.0]}
+
+    def episode(seed: int, mean: float, impulses: float, unrecovered: float) -> Episode:
+        metrics = base | {
+            "recovery_mean": [mean, 2 * mean],
+            "recovery_max": [mean, 2 * mean],
+            "recovery_unrecovered": [unrecovered, 0.0],
+            "recovery_impulses": [impulses, impulses],
+        }
+        return Episode(seed=seed, metrics=metrics, diverged=False, steps=1)
+
+    eps = [episode(0, 0.1, 1, 0), episode(1, nan, 0, 0), episode(2, 0.3, 2, 1)]
+    s = summarize(eps)
+    assert s["recovery_mean"][0]["mean"] == pytest.approx(0.2)
+    assert s["recovery_mean"][1]["mean"] == pytest.approx(0.4)
+    assert s["recovery_mean"][0]["episodes"] == 2
+    assert (s["recovery_unrecovered"], s["recovery_impulses"]) == ([1, 0], [3, 3])
+    table = agents_evaluate.format_markdown("tracking", {"x": s}, 3)
+    assert "recovery j1 / j2 (s)" in table and "1 / 0 of 3" in table
+    assert "unrecovered j1/j2" in agents_evaluate.format_table("tracking", {"x": s}, 3)
+    # No impulse in any episode: a dash, not a NaN mean that breaks the row.
+    none = summarize([episode(1, nan, 0, 0)])
+    assert "| – |" in agents_evaluate.format_markdown("paper", {"x": none}, 1)

@@ -19,7 +19,7 @@ from hydroarm import PAPER_BASELINES, Plant, PlantParams, __version__
 from hydroarm.bench import TARGETS, grid
 from hydroarm.cli import main, paper_disturbance, simulate_open_loop
 from hydroarm.plots import FIGURE_FILES
-from hydroarm.report import PAPER_TABLE4
+from hydroarm.report import PAPER_TABLE4, _finite
 
 
 def test_simulate_prints_final_state_peak_rates_and_time(
@@ -114,8 +114,9 @@ def test_evaluate_json_holds_the_metrics_of_evaluate(
     for name in PAPER_BASELINES:
         result = hydroarm.evaluate(name)
         entry = data["configs"][name]
-        assert entry["metrics"]["t0=0"] == result.metrics()
-        assert entry["metrics"]["t0=2"] == result.metrics(2.0)
+        # Strict JSON: NaN (the recovery time without an impulse) is null.
+        assert entry["metrics"]["t0=0"] == _finite(result.metrics())
+        assert entry["metrics"]["t0=2"] == _finite(result.metrics(2.0))
         assert entry["elapsed"] > 0.0
         assert entry["paper_table4"] == list(PAPER_TABLE4[name])
     assert data["paper"]["improvement_percent"] == {

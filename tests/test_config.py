@@ -146,8 +146,10 @@ def test_native_batch_steps_as_the_environments() -> None:
     assert out.truncated.all()
     metrics = batch.episode_metrics(1)
     assert metrics["samples"] == 3000  # 30 agent steps of 100 control ticks
-    assert {k: list(v) for k, v in metrics.items() if k != "samples"} == (
-        singles[1].episode_metrics()
+    # assert_equal: NaN (the recovery time without an impulse) equals NaN.
+    np.testing.assert_equal(
+        {k: list(v) for k, v in metrics.items() if k != "samples"},
+        singles[1].episode_metrics(),
     )
     assert json.loads(batch.config) == singles[0].config | {"autoreset": "next_step"}
 

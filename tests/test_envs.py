@@ -151,7 +151,8 @@ def test_same_seed_same_rollout(env_id: str) -> None:
     a = rollout(make(env_id, **_random_variant(env_id)), 7, actions)
     b = rollout(make(env_id, **_random_variant(env_id)), 7, actions)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
-    assert a[2] == b[2]
+    # assert_equal: NaN (the recovery time without an impulse) equals NaN.
+    np.testing.assert_equal(a[2], b[2])
     assert "episode_metrics" in a[2][-1]  # the episode ended (truncated or diverged)
 
 
@@ -345,7 +346,10 @@ def test_autoreset_next_step() -> None:
         obs, reward, _, trunc, info = single["steps"][2]
         assert trunc and np.array_equal(last_obs[i], obs) and rewards[i] == reward
         for name in METRIC_NAMES:
-            assert list(infos["episode_metrics"][name][i]) == info["episode_metrics"][name]
+            # assert_equal: NaN (the recovery time without an impulse) equals NaN.
+            np.testing.assert_equal(
+                list(infos["episode_metrics"][name][i]), info["episode_metrics"][name]
+            )
         assert np.array_equal(reset_obs[i], single["next_obs"])
 
 
@@ -776,3 +780,83 @@ def test_a_million_agent_steps_do_not_grow_memory() -> None:
         envs.step(actions)
     growth = _rss_bytes() - before
     assert growth < 4 * 2**20, f"RSS grew by {growth / 2**20:.1f} MiB"
+
+
+# -- disturbance recovery time (docs/model.md §13) -------------------------------
+
+_IMPULSES = {
+    "kind": "sum",
+    "terms": [
+        {"kind": "paper"},
+        {
+            "kind": "impulses",
+            "rate": 1.0,
+            "amplitude": [-5.0, 5.0],
+            "pulse_duration": [0.02, 0.2],
+            "step_probability": 0.2,
+        },
+    ],
+}
+_RECOVERY = [name for name in METRIC_NAMES if name.startswith("recovery_")]
+
+
+def test_recovery_metrics_are_keys_and_match_evaluate_on_a_vector_lane() -> None:
+    assert _RECOVERY == [
+        "recovery_mean",
+        "recovery_max",
+        "recovery_unrecovered",
+        "recovery_impulses",
+        "recovery_overflow",
+    ]
+    duration, seed = 6.0, 5
+    envs = TrackingVectorEnv(
+        num_envs=2, task="paper", control="residual", duration=duration, disturbance=_IMPULSES
+    )
+    envs.reset(seed=seed)
+    zeros = np.zeros((2, 2), dtype=np.float32)
+    while True:
+        _, _, terminated, truncated, infos = envs.step(zeros)
+        if (terminated | truncated).all():
+            break
+    assert truncated.all()
+    lane = {name: list(infos["episode_metrics"][name][0]) for name in METRIC_NAMES}
+    assert lane["recovery_impulses"][0] > 0
+    assert np.isfinite(lane["recovery_mean"]).all() and np.isfinite(lane["recovery_max"]).all()
+    # `evaluate` over the environment's samples [0, T): one period shorter.
+    result = hydroarm.evaluate(
+        "fteso-gftsmc",
+        scenario={"reference": {"kind": "paper"}, "disturbance": _IMPULSES},
+        duration=duration - 1e-4,
+        seed=seed,
+    )
+    metrics = result.metrics()
+    assert list(metrics) == list(METRIC_NAMES)
+    for name in _RECOVERY:
+        assert metrics[name] == lane[name], name
+    # The single environment reports the same keys and bits.
+    env = make("hydroarm/PaperTracking-v0", duration=duration, disturbance=_IMPULSES)
+    env.reset(seed=seed)
+    done = False
+    while not done:
+        _, _, terminated_one, truncated_one, info = env.step(np.zeros(2, dtype=np.float32))
+        done = terminated_one or truncated_one
+    np.testing.assert_equal(info["episode_metrics"], lane)
+
+
+def test_recovery_without_impulses_is_nan_and_settings_are_checked() -> None:
+    metrics = hydroarm.evaluate("fteso-gftsmc", duration=0.5).metrics()
+    assert np.isnan(metrics["recovery_mean"]).all() and np.isnan(metrics["recovery_max"]).all()
+    assert metrics["recovery_impulses"] == [0.0, 0.0]
+    assert metrics["recovery_unrecovered"] == [0.0, 0.0]
+    for recovery, field in (
+        ({"tolerance": 0.0}, "recovery.tolerance"),
+        ({"tolerance": float("nan")}, "recovery.tolerance"),
+        ({"hold": -1.0}, "recovery.hold"),
+        ({"hold": float("inf")}, "recovery.hold"),
+    ):
+        with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+            hydroarm.evaluate("fteso-gftsmc", duration=0.1, recovery=recovery)
+        with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+            make("hydroarm/Tracking-v0", recovery=recovery)
+    with pytest.raises(ConfigError, match="holds"):
+        make("hydroarm/Tracking-v0", recovery={"holds": 1.0})

@@ -46,8 +46,10 @@ def test_metrics_have_every_key_per_joint_and_follow_t0() -> None:
     r = hydroarm.evaluate("fteso-gftsmc", duration=3.0)
     m = r.metrics()
     assert set(m) == set(METRIC_NAMES)
-    for value in m.values():
-        assert len(value) == 2 and all(math.isfinite(v) for v in value)
+    for name, value in m.items():
+        # The paper's scenario has no impulse: its recovery times are NaN.
+        finite = not name.startswith("recovery_m")
+        assert len(value) == 2 and all(math.isfinite(v) == finite for v in value), name
     e = r.traces["theta_d"] - r.traces["theta"]
     np.testing.assert_allclose(m["tracking_mean_abs"], np.abs(e).mean(axis=0), rtol=1e-12)
     np.testing.assert_allclose(m["tracking_rms"], np.sqrt((e**2).mean(axis=0)), rtol=1e-12)

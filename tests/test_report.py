@@ -16,6 +16,7 @@ from hydroarm.report import (
     PAPER_TABLE4,
     PROPOSED,
     Reproduction,
+    _finite,
     build_reproduction,
     format_reproduction,
     format_table,
@@ -49,8 +50,9 @@ def test_rows_hold_the_runs_metrics_and_the_papers_values(
     for row in rep.rows:
         m0 = results[row.name].metrics(0.0)
         m2 = results[row.name].metrics(2.0)
-        assert row.metrics == m0
-        assert row.metrics_steady == m2
+        # assert_equal: NaN (the recovery time without an impulse) equals NaN.
+        np.testing.assert_equal(row.metrics, m0)
+        np.testing.assert_equal(row.metrics_steady, m2)
         assert list(row.mean_abs) == m0["tracking_mean_abs"]
         assert list(row.steady_rms) == m2["tracking_rms"]
         assert list(row.observer_rms["velocity"]) == m2["observer_velocity_rms"]
@@ -151,8 +153,9 @@ def test_json_is_strict_and_holds_every_metric(
     assert list(data["configs"]) == list(PAPER_BASELINES)
     for name, result in results.items():
         entry = data["configs"][name]
-        assert entry["metrics"]["t0=0"] == result.metrics(0.0)
-        assert entry["metrics"]["t0=2"] == result.metrics(2.0)
+        # Strict JSON: NaN (the recovery time without an impulse) is null.
+        assert entry["metrics"]["t0=0"] == _finite(result.metrics(0.0))
+        assert entry["metrics"]["t0=2"] == _finite(result.metrics(2.0))
         assert entry["elapsed"] == result.elapsed
     assert data["paper"]["table4"]["fteso-smc"] == [2.7e-3, 3e-3]
     assert data["paper"]["peak_torque_unlimited"] == PAPER_PEAK_TORQUE_UNLIMITED

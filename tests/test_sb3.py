@@ -84,7 +84,8 @@ def test_episode_end_follows_sb3_conventions() -> None:
         assert info["TimeLimit.truncated"] is True
         assert np.array_equal(info["terminal_observation"], last)
         assert rewards[i] == np.float32(reward)
-        assert info["episode_metrics"] == single_info["episode_metrics"]
+        # assert_equal: NaN (the recovery time without an impulse) equals NaN.
+        np.testing.assert_equal(info["episode_metrics"], single_info["episode_metrics"])
         assert info["tracking_error"] == single_info["tracking_error"]
         assert info["diverged"] == ""
         assert "episode" not in info  # VecMonitor's job

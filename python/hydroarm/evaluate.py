@@ -85,7 +85,9 @@ class EvaluationResult:
         self.traces: dict[str, NDArray[np.float64]] = native.traces()
 
     def metrics(self, t0: float = 0.0) -> dict[str, list[float]]:
-        """The metrics over ``t >= t0``: each value a list ``[joint 1, joint 2]``."""
+        """The metrics over ``t >= t0``: each value a list ``[joint 1, joint 2]``
+        (:data:`METRIC_NAMES`); the recovery time covers the impulses with onset
+        at ``t >= t0``."""
         out: dict[str, Any] = self._native.metrics(t0)
         out.pop("samples")
         return out
@@ -124,6 +126,7 @@ def evaluate(
     n_sub: int = 1,
     initial_state: Sequence[float] | None = None,
     continuous_disturbance: bool = False,
+    recovery: Mapping[str, Any] | None = None,
     **options: Any,
 ) -> EvaluationResult:
     """Runs the baseline ``config`` closed loop and records every control tick.
@@ -143,6 +146,9 @@ def evaluate(
         continuous_disturbance: evaluate the disturbance at the RK4 stage times
             instead of holding it over each control period (smooth
             disturbances only: none, paper, sines, bias).
+        recovery: when an impulse of the disturbance counts as recovered from,
+            ``{"tolerance": rad, "hold": s}`` (default 2e-3 rad for 0.5 s; see
+            docs/model.md §13); missing fields keep their defaults.
         **options: baseline options: ``velocity`` (``"xhat1_dot"`` or
             ``"xhat2"``), ``observer_params``, ``law_params``, ``limiter``
             (mappings of their fields).
@@ -167,6 +173,8 @@ def evaluate(
     }
     if initial_state is not None:
         patch["initial_state"] = [float(v) for v in initial_state]
+    if recovery is not None:
+        patch["recovery"] = dict(recovery)
     baseline: dict[str, Any] = dict(options)
     if (p := _params_dict(plant)) is not None:
         patch["plant"] = p

@@ -51,9 +51,17 @@ METRIC_NAMES: tuple[str, ...] = (
     "rms_torque",
     "energy",
     "chattering",
+    "recovery_mean",
+    "recovery_max",
+    "recovery_unrecovered",
+    "recovery_impulses",
+    "recovery_overflow",
 )
 """Every per-joint metric of :meth:`hydroarm.EvaluationResult.metrics`, which are
-also the keys of an episode's ``info["episode_metrics"]``."""
+also the keys of an episode's ``info["episode_metrics"]`` (docs/model.md §13).
+The ``recovery_*`` keys are the disturbance recovery time: mean and max over the
+impulses (s, NaN in an episode without one), the impulses not recovered from,
+the impulses seen and those not measured (a full ring)."""
 
 _DIVERGED_ARRAY = np.array(DIVERGED)
 _RENDER_MODES = ["human", "rgb_array"]

@@ -66,6 +66,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     observation: Mapping[str, Any]
     reward: Mapping[str, Any]
     max_error: float
+    recovery: Mapping[str, Any]
     num_threads: int
     instruction_set: Literal["auto", "baseline", "avx2", "avx512"]
 

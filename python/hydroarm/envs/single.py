@@ -178,6 +178,9 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``initial_state`` (``relative_to_reference``, ``theta``, ``theta_dot``).
     * ``observation`` (scales, ``privileged``), ``reward`` (``e_scale``,
       ``w_u``, ``w_da``), ``max_error`` (rad).
+    * ``recovery``: when an impulse of the disturbance counts as recovered from,
+      for the episode metrics: ``tolerance`` (rad, default 2e-3) and ``hold``
+      (s, default 0.5); see docs/model.md §13.
     * ``num_threads``: threads stepping the batch; 0 (the default) chooses from
       the batch's work, the cores the process may use and ``RAYON_NUM_THREADS`` /
       ``OMP_NUM_THREADS`` (Ray sets the latter to a worker's CPU share), never
@@ -195,7 +198,10 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     ``"diverged"`` (``""``, ``"max_error"`` or ``"non_finite"``). At the end of
     an episode also ``"episode_metrics"``: a dict with the keys of
     :meth:`hydroarm.EvaluationResult.metrics` (``tracking_mean_abs``,
-    ``tracking_rms``, …, ``chattering``), each a list ``[joint 1, joint 2]``.
+    ``tracking_rms``, …, ``chattering``, ``recovery_mean``, ``recovery_max``,
+    ``recovery_unrecovered``, ``recovery_impulses``, ``recovery_overflow``), each
+    a list ``[joint 1, joint 2]``; the recovery times are NaN in an episode
+    without an impulse.
     ``reset`` returns an empty info.
 
     ## Seeding
