@@ -663,7 +663,7 @@ def test_nested_keywords_merge_into_the_defaults() -> None:
         initial_state={"theta": np.array([-0.1, 0.1])},
     )
     config = env.config
-    assert config["reward"] == {"e_scale": 1e-3, "w_u": 0.1, "w_da": 0.01}
+    assert config["reward"] == {"e_scale": 1e-3, "w_u": 0.1, "w_da": 0.01, "w_p": 0.0}
     assert config["randomize"]["cd"] == [0.8, 1.6] and config["randomize"]["cm"] is None
     assert config["plant"]["payload_mass"] == 0.5 and config["nominal"]["m2"] == 2.5
     assert config["observation"]["error_scale"] == 0.02

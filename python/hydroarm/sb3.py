@@ -79,7 +79,7 @@ class HydroarmVecEnv(VecEnv):
     the next episode's first observation, with the last one in
     ``infos[i]["terminal_observation"]``. Every step's ``infos[i]`` holds the
     unweighted reward terms ``"tracking_error"``, ``"torque_penalty"``,
-    ``"action_rate_penalty"``, ``"diverged"`` (``""``, ``"max_error"``,
+    ``"action_rate_penalty"``, ``"power"``, ``"diverged"`` (``""``, ``"max_error"``,
     ``"non_finite"``) and ``"TimeLimit.truncated"`` (truncated and not
     terminated); at an episode's end also ``"terminal_observation"`` and
     ``"episode_metrics"`` (as :class:`~hydroarm.TrackingEnv`'s). ``"episode"``
@@ -162,6 +162,7 @@ class HydroarmVecEnv(VecEnv):
                 REWARD_TERMS[0]: t[0],
                 REWARD_TERMS[1]: t[1],
                 REWARD_TERMS[2]: t[2],
+                REWARD_TERMS[3]: t[3],
                 "diverged": DIVERGED[d],
                 "TimeLimit.truncated": limit,
             }

@@ -189,7 +189,8 @@ impl Default for ObservationConfig {
 }
 
 /// Reward weights: per agent step,
-/// `r = −Σ_j mean|e_j| / e_scale − w_u Σ_j mean (τ_j/φ)² − w_da Σ_j (a_j − a_prev,j)²`.
+/// `r = −Σ_j mean|e_j| / e_scale − w_u Σ_j mean (τ_j/φ)² − w_da Σ_j (a_j − a_prev,j)²
+/// − w_p Σ_j mean|τ_j θ̇_j|`, the means over the agent step's control ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
@@ -199,6 +200,10 @@ pub struct RewardConfig {
     pub w_u: f64,
     /// Action-rate weight `w_da`.
     pub w_da: f64,
+    /// Power weight `w_p` (1/W): the mechanical power `Σ_j mean|τ_j θ̇_j|`
+    /// over the step, the step's share of the `energy` metric divided by its
+    /// duration. Off (0) by default.
+    pub w_p: f64,
 }
 
 impl Default for RewardConfig {
@@ -207,6 +212,7 @@ impl Default for RewardConfig {
             e_scale: 1e-3,
             w_u: 0.01,
             w_da: 0.01,
+            w_p: 0.0,
         }
     }
 }
@@ -378,7 +384,7 @@ impl EnvConfig {
     /// `n_sub` in [1, 1000], `duration` in (0, 1e5] s with at most 1e9 agent
     /// steps, `residual_scale` in [0, 1e3] N·m, `sensor_noise` in [0, 0.1] rad,
     /// `max_error` in (0, 100] rad, the observation scales in [1e-9, 1e9],
-    /// `reward.e_scale` in [1e-9, 1e3] rad, `reward.w_u` and `reward.w_da` in
+    /// `reward.e_scale` in [1e-9, 1e3] rad, `reward.w_u`, `reward.w_da` and `reward.w_p` in
     /// [0, 1e6], `initial_state.theta` within ±2π rad and
     /// `initial_state.theta_dot` within ±100 rad/s, `recovery.tolerance` in
     /// (0, 100] rad, `recovery.hold` in [0, 1e5] s; the plant, nominal model,
@@ -427,6 +433,7 @@ impl EnvConfig {
         check_in("reward.e_scale", r.e_scale, 1e-9, 1e3, "rad")?;
         check_in("reward.w_u", r.w_u, 0.0, 1e6, "")?;
         check_in("reward.w_da", r.w_da, 0.0, 1e6, "")?;
+        check_in("reward.w_p", r.w_p, 0.0, 1e6, "")?;
         let tau = std::f64::consts::TAU;
         for (field, r, bound) in [
             ("initial_state.theta", self.initial_state.theta, tau),

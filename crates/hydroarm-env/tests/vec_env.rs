@@ -945,3 +945,59 @@ fn a_current_too_fast_or_not_smooth_enough_is_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn the_power_term_sums_to_the_energy_metric_over_an_episode() {
+    let config = EnvConfig {
+        duration: 0.5,
+        frame_skip: 20,
+        reward: hydroarm_env::RewardConfig {
+            w_p: 0.5,
+            ..Default::default()
+        },
+        ..varied(Control::Residual)
+    };
+    let off = EnvConfig {
+        reward: hydroarm_env::RewardConfig::default(),
+        ..config.clone()
+    };
+    let n = 3;
+    let (mut env, mut plain) = (
+        VecEnv::new(config.clone(), n).unwrap(),
+        VecEnv::new(off, n).unwrap(),
+    );
+    let (mut buf, mut plain_buf) = (Buffers::for_env(&env), Buffers::for_env(&plain));
+    env.reset(Some(4), None, None, buf.outputs()).unwrap();
+    plain
+        .reset(Some(4), None, None, plain_buf.outputs())
+        .unwrap();
+    let terms = hydroarm_env::REWARD_TERMS;
+    let mut energy = vec![0.0; n];
+    let step_time = config.dt_ctrl * config.frame_skip as f64;
+    for k in 0..env.episode_steps() as usize {
+        let actions: Vec<f64> = (0..2 * n)
+            .map(|c| ((k + c) as f64 * 0.7).sin() * 0.2)
+            .collect();
+        env.step(&actions, buf.outputs()).unwrap();
+        plain.step(&actions, plain_buf.outputs()).unwrap();
+        for i in 0..n {
+            let power = buf.reward_terms[terms * i + 3];
+            assert!(power > 0.0);
+            // The same trajectory (the reward does not act on it), and the
+            // reward differs by exactly the weighted power.
+            assert_eq!(buf.obs, plain_buf.obs);
+            let gap = plain_buf.rewards[i] - buf.rewards[i];
+            assert!(
+                (gap - 0.5 * power).abs() <= 1e-12 * (1.0 + gap.abs()),
+                "{gap} {power}"
+            );
+            energy[i] += power * step_time;
+        }
+    }
+    for (i, e) in energy.iter().enumerate() {
+        assert!(buf.truncated[i]);
+        let m = env.episode_metrics(i);
+        let want = m.energy[0] + m.energy[1];
+        assert!((e - want).abs() <= 1e-9 * want, "env {i}: {e} vs {want}");
+    }
+}

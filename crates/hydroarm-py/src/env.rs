@@ -428,7 +428,7 @@ impl PyVecEnv {
     /// environment, rewritten in place by `reset` and `step`: `obs` and
     /// `final_obs` `(num_envs, obs_dim)` float32; `rewards` float64;
     /// `terminated`, `truncated`, `has_final` bool; `reward_terms`
-    /// `(num_envs, 3)` float64 (tracking, torque, action rate); `diverged`
+    /// `(num_envs, 4)` float64 (tracking, torque, action rate, power); `diverged`
     /// uint8 (0 none, 1 max_error, 2 non_finite); `render_state`
     /// `(num_envs, 9)` float64 (θ1, θ2, θ̇1, θ̇2, θd1, θd2, τ1, τ2, t).
     fn buffers<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyDict>> {

@@ -28,7 +28,12 @@ __all__ = [
     "check_actions",
 ]
 
-REWARD_TERMS: tuple[str, ...] = ("tracking_error", "torque_penalty", "action_rate_penalty")
+REWARD_TERMS: tuple[str, ...] = (
+    "tracking_error",
+    "torque_penalty",
+    "action_rate_penalty",
+    "power",
+)
 """The info keys of the unweighted reward terms, in the native ``reward_terms`` order."""
 
 DIVERGED: tuple[str, ...] = ("", "max_error", "non_finite")
@@ -122,7 +127,7 @@ class NativeOutputs:
     has_final: NDArray[np.bool_]
     """Whether ``final_obs`` holds one."""
     reward_terms: NDArray[np.float64]
-    """Unweighted reward terms ``(num_envs, 3)`` in :data:`REWARD_TERMS` order."""
+    """Unweighted reward terms ``(num_envs, 4)`` in :data:`REWARD_TERMS` order."""
     diverged: NDArray[np.uint8]
     """Divergence codes, indices of :data:`DIVERGED`."""
     render_state: NDArray[np.float64]

@@ -111,13 +111,19 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     Per agent step, with the means over its ``frame_skip`` control ticks,
     ``e_j = θd_j − θ_j`` the true tracking error and ``τ_j`` the applied torque:
 
-    ``r = − Σ_j mean|e_j| / e_scale − w_u Σ_j mean (τ_j / φ)² − w_da Σ_j (a_j − a_prev,j)²``
+    ``r = − Σ_j mean|e_j| / e_scale − w_u Σ_j mean (τ_j / φ)² − w_da Σ_j (a_j − a_prev,j)²
+    − w_p Σ_j mean|τ_j θ̇_j|``
 
     | Term (info key) | Unweighted value, per step | Weight (default) |
     |---|---|---|
     | `tracking_error` | `Σ_j mean abs(e_j)` (rad) | `1 / e_scale` (`e_scale = 1e-3` rad) |
     | `torque_penalty` | `Σ_j mean (τ_j / φ)²` | `w_u` (0.01) |
     | `action_rate_penalty` | `Σ_j (a_j − a_prev,j)²` | `w_da` (0.01) |
+    | `power` | `Σ_j mean abs(τ_j θ̇_j)` (W) | `w_p` (0, off) |
+
+    ``power`` is the step's share of the ``energy`` metric divided by the
+    step's duration: summed over an episode, times the duration, it is the
+    energy.
 
     ``a_prev`` is 0 at the first step. A 1 mrad error on each joint costs 2 per
     step. The weights are the fields of ``reward``.
@@ -182,7 +188,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``randomize`` (per-episode ranges of ``cd, cm, payload_mass, m1, m2, rho``),
       ``initial_state`` (``relative_to_reference``, ``theta``, ``theta_dot``).
     * ``observation`` (scales, ``privileged``), ``reward`` (``e_scale``,
-      ``w_u``, ``w_da``), ``max_error`` (rad).
+      ``w_u``, ``w_da``, ``w_p``), ``max_error`` (rad).
     * ``recovery``: when an impulse of the disturbance counts as recovered from,
       for the episode metrics: ``tolerance`` (rad, default 2e-3) and ``hold``
       (s, default 0.5); see docs/model.md §13.
@@ -199,7 +205,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     ## Info
 
     Every step: ``"tracking_error"``, ``"torque_penalty"``,
-    ``"action_rate_penalty"`` (the unweighted reward terms, floats) and
+    ``"action_rate_penalty"``, ``"power"`` (the unweighted reward terms, floats) and
     ``"diverged"`` (``""``, ``"max_error"`` or ``"non_finite"``). At the end of
     an episode also ``"episode_metrics"``: a dict with the keys of
     :meth:`hydroarm.EvaluationResult.metrics` (``tracking_mean_abs``,
@@ -235,7 +241,7 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     ((22,), dtype('float32'))
     >>> obs, reward, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
     >>> sorted(info)
-    ['action_rate_penalty', 'diverged', 'torque_penalty', 'tracking_error']
+    ['action_rate_penalty', 'diverged', 'power', 'torque_penalty', 'tracking_error']
     >>> env.close()
     """
 
@@ -336,11 +342,12 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         native.step(check_actions(action, (2,)).reshape(1, 2))
         terminated = bool(out.terminated[0])
         truncated = bool(out.truncated[0])
-        tracking, torque, rate = out.reward_terms[0].tolist()
+        tracking, torque, rate, power = out.reward_terms[0].tolist()
         info: dict[str, Any] = {
             REWARD_TERMS[0]: tracking,
             REWARD_TERMS[1]: torque,
             REWARD_TERMS[2]: rate,
+            REWARD_TERMS[3]: power,
             "diverged": DIVERGED[int(out.diverged[0])],
         }
         if terminated or truncated:

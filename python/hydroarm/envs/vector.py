@@ -87,7 +87,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
 
     A dict of arrays (gymnasium's vector convention: key ``k`` has the mask
     ``_k`` of the environments it is valid for): ``"tracking_error"``,
-    ``"torque_penalty"``, ``"action_rate_penalty"`` (float64) and
+    ``"torque_penalty"``, ``"action_rate_penalty"``, ``"power"`` (float64) and
     ``"diverged"`` (strings ``""``, ``"max_error"``, ``"non_finite"``) for the
     environments that stepped (not those reset by ``NEXT_STEP``, nor in
     ``SAME_STEP`` those whose episode ended: theirs is in ``final_info``), and

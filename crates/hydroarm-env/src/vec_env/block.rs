@@ -23,6 +23,7 @@ pub(super) const NARROW_MAX: usize = 2;
 struct BlockTotals<const W: usize> {
     abs_e: Pair<W>,
     tau_sq: Pair<W>,
+    power: Pair<W>,
     last_tau: Pair<W>,
     ticks: [u32; W],
     divergence: [Divergence; W],
@@ -33,6 +34,7 @@ impl<const W: usize> Default for BlockTotals<W> {
         Self {
             abs_e: [Lanes::splat(0.0); 2],
             tau_sq: [Lanes::splat(0.0); 2],
+            power: [Lanes::splat(0.0); 2],
             last_tau: [Lanes::splat(0.0); 2],
             ticks: [0; W],
             divergence: [Divergence::None; W],
@@ -46,6 +48,7 @@ impl<const W: usize> BlockTotals<W> {
         StepTotals {
             abs_e: v(&self.abs_e),
             tau_sq: v(&self.tau_sq),
+            power: v(&self.power),
             ticks: self.ticks[l],
             last_tau: v(&self.last_tau),
             divergence: self.divergence[l],
@@ -205,6 +208,8 @@ impl<const W: usize> Frames<'_, W> {
                 totals.abs_e[j] = alive.select(t, totals.abs_e[j]);
                 let u = sample.tau[j] / phi;
                 totals.tau_sq[j] = alive.select(totals.tau_sq[j] + u * u, totals.tau_sq[j]);
+                let p = totals.power[j] + (sample.tau[j] * sample.theta_dot[j]).abs();
+                totals.power[j] = alive.select(p, totals.power[j]);
                 totals.last_tau[j] = alive.select(sample.tau[j], totals.last_tau[j]);
             }
             let non_finite = alive & !record.finite;

@@ -4,7 +4,7 @@
 /// Floats per environment in [`Outputs::render_state`].
 pub const RENDER_WIDTH: usize = 9;
 /// Floats per environment in [`Outputs::reward_terms`].
-pub const REWARD_TERMS: usize = 3;
+pub const REWARD_TERMS: usize = 4;
 
 /// Calls `$callback!` with the list of output buffers, each as
 /// `name: element type, width per environment (a function of obs_dim), is a matrix`.
@@ -29,7 +29,8 @@ macro_rules! output_buffers {
             /// Whether `final_obs` holds a final observation for the environment.
             has_final: bool, |_d: usize| 1, false;
             /// The step's unweighted reward terms: `Σ_j mean|e_j|` (rad),
-            /// `Σ_j mean(τ_j/φ)²`, `Σ_j (a_j − a_prev,j)²`; three per environment.
+            /// `Σ_j mean(τ_j/φ)²`, `Σ_j (a_j − a_prev,j)²`, `Σ_j mean|τ_j θ̇_j|` (W);
+            /// four per environment.
             reward_terms: f64, |_d: usize| $crate::REWARD_TERMS, true;
             /// [`Divergence`](crate::Divergence) code of the step.
             diverged: u8, |_d: usize| 1, false;

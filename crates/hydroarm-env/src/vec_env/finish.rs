@@ -25,6 +25,7 @@ pub enum Divergence {
 pub(super) struct StepTotals {
     pub(super) abs_e: [f64; 2],
     pub(super) tau_sq: [f64; 2],
+    pub(super) power: [f64; 2],
     pub(super) ticks: u32,
     pub(super) last_tau: [f64; 2],
     pub(super) divergence: Divergence,
@@ -38,6 +39,7 @@ pub(super) fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: 
     let StepTotals {
         abs_e,
         tau_sq,
+        power,
         ticks,
         last_tau,
         divergence,
@@ -47,14 +49,17 @@ pub(super) fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: 
     let n = ticks as f64;
     let tracking = (abs_e[0] + abs_e[1]) / n;
     let torque = (tau_sq[0] + tau_sq[1]) / n;
+    let power = (power[0] + power[1]) / n;
     let prev = s.prev_action[i];
     let action_rate = (a[0] - prev[0]).powi(2) + (a[1] - prev[1]).powi(2);
     let w = &config.reward;
-    s.out.rewards[i] = -tracking / w.e_scale - w.w_u * torque - w.w_da * action_rate;
+    s.out.rewards[i] =
+        -tracking / w.e_scale - w.w_u * torque - w.w_da * action_rate - w.w_p * power;
     s.out.reward_terms[REWARD_TERMS * i..REWARD_TERMS * (i + 1)].copy_from_slice(&[
         tracking,
         torque,
         action_rate,
+        power,
     ]);
     s.prev_action[i] = a;
     // The second line behind the config's domains: an observation or a reward
