@@ -15,8 +15,9 @@
 //! 3. the baseline's `τw_k`; in residual mode plus the agent's residual, in
 //!    direct mode replaced by the agent's torque; then the limiter gives `τ_k`;
 //! 4. forward-Euler observer step with `τ_k`;
-//! 5. the plant over `[t_k, t_k + dt_ctrl)` by `n_sub` RK4 steps, `τ_k` and
-//!    `d_w(t_k)` held.
+//! 5. the plant over `[t_k, t_k + dt_ctrl)` by `n_sub` RK4 steps, `τ_k`,
+//!    `d_w(t_k)` and the current `u_c(t_k)` held (or the disturbance and the
+//!    current sampled at the stage times when declared continuous).
 
 use hydroarm_control::{Baseline, CommandLanes, ObserverLanes, ObserverState};
 use hydroarm_numerics::{Lanes, Mask, Pair};
