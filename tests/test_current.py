@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import re
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -102,3 +104,14 @@ def test_an_unknown_current_kind_or_field_is_refused() -> None:
         gym.make("hydroarm/Tracking-v0", current={"kind": "tidal"})
     with pytest.raises(ConfigError, match="current"):
         gym.make("hydroarm/Tracking-v0", current={"kind": "constant", "knots": 2})
+
+
+def test_the_readme_table_of_the_currents_effect_is_what_its_command_prints() -> None:
+    root = Path(__file__).resolve().parent.parent
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    from agents.current_effect import table
+
+    readme = (root / "agents" / "README.md").read_text()
+    for row in table().splitlines():
+        assert row in readme, row

@@ -68,8 +68,33 @@ fn split_moments<const L: usize>(a: Lanes<L>, b: Lanes<L>, l: Lanes<L>) -> (Lane
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// Link velocities `v = a + b s` on `[0, l]` (`(a, b, l)`): a root inside,
+    /// at either end, none, a uniform velocity and a root next to the joint.
+    pub(crate) const CASES: [(f64, f64, f64); 8] = [
+        (0.3, -2.0, 0.26),
+        (-0.3, 2.0, 0.26),
+        (0.3, 2.0, 0.26),
+        (-0.1, -1.0, 0.26),
+        (0.0, 3.0, 0.26),
+        (0.5, 0.0, 0.26),
+        (0.26, -1.0, 0.26),
+        (1e-9, -5.0, 0.26),
+    ];
+
+    /// The ends of the pieces of `[0, l]` on which `a + b s` keeps its sign.
+    pub(crate) fn pieces(a: f64, b: f64, l: f64) -> Vec<f64> {
+        let mut cuts = vec![0.0, l];
+        if b != 0.0 {
+            let r = -a / b;
+            if r > 0.0 && r < l {
+                cuts.insert(1, r);
+            }
+        }
+        cuts
+    }
 
     fn simpson(f: impl Fn(f64) -> f64, x0: f64, x1: f64, n: usize) -> f64 {
         let h = (x1 - x0) / n as f64;
@@ -83,15 +108,8 @@ mod tests {
 
     /// Simpson's rule on each side of the root is exact for the quadratic pieces.
     fn reference(a: f64, b: f64, l: f64) -> (f64, f64) {
-        let mut cuts = vec![0.0, l];
-        if b != 0.0 {
-            let r = -a / b;
-            if r > 0.0 && r < l {
-                cuts.insert(1, r);
-            }
-        }
         let mut out = (0.0, 0.0);
-        for w in cuts.windows(2) {
+        for w in pieces(a, b, l).windows(2) {
             let v = |s: f64| a + b * s;
             out.0 += simpson(|s| v(s).abs() * v(s), w[0], w[1], 2);
             out.1 += simpson(|s| s * v(s).abs() * v(s), w[0], w[1], 2);
@@ -101,17 +119,7 @@ mod tests {
 
     #[test]
     fn matches_piecewise_simpson() {
-        let cases = [
-            (0.3, -2.0, 0.26),
-            (-0.3, 2.0, 0.26),
-            (0.3, 2.0, 0.26),
-            (-0.1, -1.0, 0.26),
-            (0.0, 3.0, 0.26),
-            (0.5, 0.0, 0.26),
-            (0.26, -1.0, 0.26),
-            (1e-9, -5.0, 0.26),
-        ];
-        for (a, b, l) in cases {
+        for (a, b, l) in CASES {
             let (i0, i1) = signed_square_moments(a, b, l);
             let (r0, r1) = reference(a, b, l);
             let scale = (a.abs() + b.abs() * l).powi(2) * l;

@@ -398,16 +398,12 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::drag::tests::{pieces, CASES};
 
     /// Composite Simpson on each side of the root: exact for the linear pieces.
     fn reference(a: f64, b: f64, l: f64, m: i32) -> f64 {
-        let mut cuts = vec![0.0, l];
-        let r = -a / b;
-        if b != 0.0 && r > 0.0 && r < l {
-            cuts.insert(1, r);
-        }
         let mut total = 0.0;
-        for w in cuts.windows(2) {
+        for w in pieces(a, b, l).windows(2) {
             let f = |s: f64| s.powi(m) * (a + b * s).abs();
             let (x0, x1) = (w[0], w[1]);
             let xm = 0.5 * (x0 + x1);
@@ -418,16 +414,7 @@ mod tests {
 
     #[test]
     fn abs_moments_match_piecewise_simpson() {
-        for (a, b, l) in [
-            (0.3, -2.0, 0.26),
-            (-0.3, 2.0, 0.26),
-            (0.3, 2.0, 0.26),
-            (-0.1, -1.0, 0.26),
-            (0.0, 3.0, 0.26),
-            (0.5, 0.0, 0.26),
-            (0.26, -1.0, 0.26),
-            (1e-9, -5.0, 0.26),
-        ] {
+        for (a, b, l) in CASES {
             let j = abs_moments(a, b, l);
             let scale = (a.abs() + b.abs() * l) * l;
             for m in 0..3 {
