@@ -17,6 +17,7 @@ use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, Result};
+use crate::gains::{GainLanes, Gains, Param, Section};
 use crate::law::{
     AnyLaw, ClassicalParams, ControlLaw, LawInputLanes, LawKind, ModelTerm, SlidingModeParams,
 };
@@ -166,9 +167,15 @@ pub struct CommandLanes<const L: usize> {
 }
 
 /// A built baseline controller. Immutable; the observer state is the caller's.
+///
+/// Its structure (observer and law kinds, exponents, velocity signal,
+/// nominal model, limiter on or off) is fixed; the values of the [`Param`]s
+/// come with each call, so that one baseline serves lanes of different
+/// gains. [`Baseline::gains`] are the configuration's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Baseline {
     config: BaselineConfig,
+    gains: Gains,
     observer: AnyObserver,
     law: AnyLaw,
     limiter: Limiter,
@@ -191,8 +198,48 @@ impl Baseline {
             model_term,
             limiter: Limiter::new(config.limiter, config.limited)?,
             nominal: Plant::new(config.nominal)?,
+            gains: Gains::new(
+                &config.observer_params,
+                &config.law_params,
+                &config.classical_params,
+                config.law,
+                &config.limiter,
+            ),
             config,
         })
+    }
+
+    /// The configuration's values of every [`Param`].
+    pub fn gains(&self) -> &Gains {
+        &self.gains
+    }
+
+    /// Whether this baseline uses `p`: the observer's gains (`k3` not
+    /// without a disturbance observer, `η` only in the FTESO), the law's
+    /// (`K1` with a linear surface, `K2` with a terminal one, `ε`, `ψ`, `ϖ`
+    /// in the sliding-mode laws; `Kp`, `Kd` in the classical ones, `Ki` and
+    /// the integral bound in PID), the limiter's when it is on.
+    pub fn uses(&self, p: Param) -> bool {
+        let (observer, law) = (self.config.observer, self.config.law);
+        match p.section() {
+            Section::Observer => match p {
+                Param::ObserverK1 | Param::ObserverK2 => true,
+                Param::ObserverK3 => observer.estimates_disturbance(),
+                _ => observer == ObserverKind::Fteso,
+            },
+            Section::Limiter => self.config.limited,
+            Section::Law => match (law, p) {
+                (LawKind::Gftsmc | LawKind::Smc, Param::K1) => true,
+                (LawKind::Gftsmc | LawKind::Ftsmc, Param::K2) => true,
+                (
+                    LawKind::Gftsmc | LawKind::Smc | LawKind::Ftsmc,
+                    Param::Epsilon | Param::Psi | Param::Varpi,
+                ) => true,
+                (LawKind::Pd | LawKind::Pid | LawKind::Ctc, Param::Kp | Param::Kd) => true,
+                (LawKind::Pid, Param::Ki | Param::IntegralLimit) => true,
+                _ => false,
+            },
+        }
     }
 
     /// The baseline called `name`, with the paper's parameters.
@@ -215,10 +262,12 @@ impl Baseline {
         &self.nominal
     }
 
-    /// Steps 2–3 of docs/model.md §11 up to the law: observer right-hand side and `τw`.
+    /// Steps 2–3 of docs/model.md §11 up to the law: observer right-hand
+    /// side and `τw`, with the values `gains`.
     #[inline]
     pub fn command(
         &self,
+        gains: &Gains,
         xhat: &ObserverState,
         y: &Vector2<f64>,
         theta_d: &Vector2<f64>,
@@ -226,6 +275,7 @@ impl Baseline {
         theta_d_ddot: &Vector2<f64>,
     ) -> Command {
         let c = self.command_lanes(
+            &GainLanes::splat(gains),
             &ObserverLanes::from(xhat),
             &pair(y),
             &[pair(theta_d), pair(theta_d_dot), pair(theta_d_ddot)],
@@ -238,16 +288,18 @@ impl Baseline {
         }
     }
 
-    /// [`Baseline::command`] for `L` lanes; `reference` is `[θd, θ̇d, θ̈d]`.
+    /// [`Baseline::command`] for `L` lanes, each with its own gains;
+    /// `reference` is `[θd, θ̇d, θ̈d]`.
     #[inline(always)]
     pub fn command_lanes<const L: usize>(
         &self,
+        gains: &GainLanes<L>,
         xhat: &ObserverLanes<L>,
         y: &Pair<L>,
         reference: &[Pair<L>; 3],
     ) -> CommandLanes<L> {
         let [theta_d, theta_d_dot, theta_d_ddot] = reference;
-        let rates = self.observer.rates_lanes(xhat, y);
+        let rates = self.observer.rates_lanes(gains, xhat, y);
         let mass_matrix = self.nominal.model().mass_matrix_lanes(sin_cos(y[1]).1);
         let velocity = match self.config.velocity {
             Velocity::Xhat1Dot => rates.xhat1_dot,
@@ -272,7 +324,7 @@ impl Baseline {
         };
         CommandLanes {
             rates,
-            tau_w: self.law.torque_lanes(&input),
+            tau_w: self.law.torque_lanes(gains, &input),
             mass_matrix,
             e,
         }
@@ -284,10 +336,11 @@ impl Baseline {
         Model::gather(std::slice::from_ref(&self.nominal))
     }
 
-    /// [`Baseline::observe`] for `L` lanes.
+    /// [`Baseline::observe`] for `L` lanes, each with its own gains.
     #[inline(always)]
     pub fn observe_lanes<const L: usize>(
         &self,
+        gains: &GainLanes<L>,
         xhat: &ObserverLanes<L>,
         command: &CommandLanes<L>,
         tau: &Pair<L>,
@@ -295,20 +348,35 @@ impl Baseline {
     ) -> ObserverLanes<L> {
         let input_accel = command.mass_matrix.solve(tau);
         let mut next = command.rates.euler_step(xhat, &input_accel, dt);
-        next.integral = self.law.integrate(&xhat.integral, &command.e, dt);
+        next.integral = self.law.integrate(gains, &xhat.integral, &command.e, dt);
         next
     }
 
-    /// The applied torque for a commanded `τw` at time `t` since the episode start.
+    /// The applied torque for a commanded `τw` at time `t` since the
+    /// episode start, with the limiter's values of `gains`.
     #[inline]
-    pub fn limit(&self, tau_w: &Vector2<f64>, t: f64) -> Vector2<f64> {
-        self.limiter.apply(tau_w, t)
+    pub fn limit(&self, gains: &Gains, tau_w: &Vector2<f64>, t: f64) -> Vector2<f64> {
+        let tau = self.limit_lanes(&GainLanes::splat(gains), &pair(tau_w), Lanes([t]));
+        Vector2::new(tau[0].0[0], tau[1].0[0])
     }
 
-    /// Step 4 of docs/model.md §11: the observer's Euler step with the applied torque.
+    /// [`Baseline::limit`] for `L` lanes, each at its own time and with its own values.
+    #[inline(always)]
+    pub fn limit_lanes<const L: usize>(
+        &self,
+        gains: &GainLanes<L>,
+        tau_w: &Pair<L>,
+        t: Lanes<L>,
+    ) -> Pair<L> {
+        self.limiter.apply_lanes(gains, tau_w, t)
+    }
+
+    /// Step 4 of docs/model.md §11: the observer's Euler step with the
+    /// applied torque.
     #[inline]
     pub fn observe(
         &self,
+        gains: &Gains,
         xhat: &ObserverState,
         command: &Command,
         tau: &Vector2<f64>,
@@ -316,9 +384,12 @@ impl Baseline {
     ) -> ObserverState {
         let input_accel = solve_symmetric(&command.mass_matrix, tau);
         let mut next = command.rates.euler_step(xhat, &input_accel, dt);
-        let integral = self
-            .law
-            .integrate(&pair(&xhat.integral), &pair(&command.e), dt);
+        let integral = self.law.integrate(
+            &GainLanes::splat(gains),
+            &pair(&xhat.integral),
+            &pair(&command.e),
+            dt,
+        );
         next.integral = Vector2::new(integral[0].0[0], integral[1].0[0]);
         next
     }
@@ -419,9 +490,10 @@ mod tests {
         let b = Baseline::from_name("fteso-gftsmc").unwrap();
         let xhat = ObserverState::default();
         let z = Vector2::zeros();
-        let cmd = b.command(&xhat, &z, &z, &Vector2::new(1.0, 1.0), &z);
+        let g = b.gains();
+        let cmd = b.command(g, &xhat, &z, &z, &Vector2::new(1.0, 1.0), &z);
         let tau = Vector2::new(5.0, -2.0);
-        let next = b.observe(&xhat, &cmd, &tau, 1e-4);
+        let next = b.observe(g, &xhat, &cmd, &tau, 1e-4);
         let want = solve_symmetric(&cmd.mass_matrix, &tau) * 1e-4;
         assert_eq!(next.xhat2, want);
     }
@@ -455,8 +527,8 @@ mod tests {
                 if observer == "none" {
                     xhat.xhat3 = Vector2::zeros();
                 }
-                let cmd = b.command(&xhat, &y, &th, &th_dot, &th_ddot);
-                let rates = b.observer.rates(&xhat, &y);
+                let cmd = b.command(b.gains(), &xhat, &y, &th, &th_dot, &th_ddot);
+                let rates = b.observer.rates(b.gains(), &xhat, &y);
                 let (e, e_dot) = (th - xhat.xhat1, th_dot - rates.xhat1_dot);
                 let plant = b.nominal();
                 let m = plant.mass_matrix(&y);
@@ -492,14 +564,17 @@ mod tests {
         let b = Baseline::from_name("fteso-pid").unwrap();
         let limit = b.config().classical_params.pid.integral_limit;
         let (xhat, y, [th, th_dot, th_ddot]) = hand_input();
-        let cmd = b.command(&xhat, &y, &th, &th_dot, &th_ddot);
+        let g = b.gains();
+        let cmd = b.command(g, &xhat, &y, &th, &th_dot, &th_ddot);
         let tau = Vector2::new(1.0, 2.0);
-        let next = b.observe(&xhat, &cmd, &tau, 1e-4);
+        let next = b.observe(g, &xhat, &cmd, &tau, 1e-4);
         assert_eq!(next.integral, xhat.integral + cmd.e * 1e-4);
         // The lanes path gives the same bits.
         let lanes = b.observe_lanes(
+            &GainLanes::splat(g),
             &ObserverLanes::from(&xhat),
             &b.command_lanes(
+                &GainLanes::splat(g),
                 &ObserverLanes::from(&xhat),
                 &pair(&y),
                 &[pair(&th), pair(&th_dot), pair(&th_ddot)],
@@ -509,12 +584,16 @@ mod tests {
         );
         assert_eq!(lanes.get(0).integral, next.integral);
         // A large step saturates at ±integral_limit.
-        let next = b.observe(&xhat, &cmd, &tau, 1e3);
+        let next = b.observe(g, &xhat, &cmd, &tau, 1e3);
         assert_eq!(next.integral, Vector2::new(limit[0], limit[1]));
         // Other laws leave it as it is.
         let smc = Baseline::from_name("fteso-gftsmc").unwrap();
-        let cmd = smc.command(&xhat, &y, &th, &th_dot, &th_ddot);
-        assert_eq!(smc.observe(&xhat, &cmd, &tau, 1e-4).integral, xhat.integral);
+        let g = smc.gains();
+        let cmd = smc.command(g, &xhat, &y, &th, &th_dot, &th_ddot);
+        assert_eq!(
+            smc.observe(g, &xhat, &cmd, &tau, 1e-4).integral,
+            xhat.integral
+        );
     }
 
     #[test]

@@ -14,6 +14,17 @@ pub enum ControlError {
         /// What the value must satisfy.
         reason: &'static str,
     },
+    /// A per-lane controller value is outside its parameter's domain; names
+    /// the parameter, the joint and the value.
+    #[error("invalid controller parameter `{field}` = {value}: {reason}")]
+    InvalidGain {
+        /// The parameter and joint, e.g. `law.k1[1]`.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// What the value must satisfy.
+        reason: String,
+    },
     /// A baseline, observer or law name that does not exist.
     #[error("unknown {what} `{name}`; expected one of: {expected}")]
     UnknownName {

@@ -28,6 +28,7 @@ use hydroarm_numerics::{Lanes, Pair};
 use hydroarm_plant::{Plant, PlantParams, Sym};
 
 use crate::error::{check, ControlError, Result};
+use crate::gains::{GainLanes, Gains, Param};
 use crate::observer::pair;
 
 /// What a law sees at one tick.
@@ -70,10 +71,17 @@ pub struct LawInputLanes<const L: usize> {
 
 /// A control law giving the commanded torque `τw`.
 pub trait ControlLaw {
-    /// `τw` for this tick, for `L` lanes.
-    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L>;
+    /// `τw` for this tick, for `L` lanes, each with its own gains.
+    fn torque_lanes<const L: usize>(
+        &self,
+        gains: &GainLanes<L>,
+        input: &LawInputLanes<L>,
+    ) -> Pair<L>;
 
-    /// `τw` for this tick.
+    /// The values the law was built with, which [`ControlLaw::torque`] uses.
+    fn own_gains(&self) -> &Gains;
+
+    /// `τw` for this tick with the law's own gains.
     fn torque(&self, input: &LawInput) -> Vector2<f64> {
         let m = &input.mass_matrix;
         let lanes = LawInputLanes {
@@ -89,7 +97,7 @@ pub trait ControlLaw {
             integral: pair(&input.integral),
             model_torque: pair(&input.model_torque),
         };
-        let tau = self.torque_lanes(&lanes);
+        let tau = self.torque_lanes(&GainLanes::splat(self.own_gains()), &lanes);
         Vector2::new(tau[0].0[0], tau[1].0[0])
     }
 }
@@ -363,7 +371,7 @@ impl ClassicalParams {
 /// terms are on decides GFTSMC, SMC or FTSMC.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct SlidingMode {
-    params: SlidingModeParams,
+    gains: Gains,
     linear: bool,
     terminal: bool,
     ratio: f64,
@@ -372,8 +380,15 @@ struct SlidingMode {
 impl SlidingMode {
     fn new(params: &SlidingModeParams, linear: bool, terminal: bool) -> Result<Self> {
         params.validate()?;
+        let gains = Gains::new(
+            &Default::default(),
+            params,
+            &ClassicalParams::default(),
+            LawKind::Gftsmc,
+            &Default::default(),
+        );
         Ok(Self {
-            params: *params,
+            gains,
             linear,
             terminal,
             ratio: params.ratio(),
@@ -381,24 +396,25 @@ impl SlidingMode {
     }
 
     #[inline(always)]
-    fn torque<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
-        let p = &self.params;
+    fn torque<const L: usize>(&self, g: &GainLanes<L>, input: &LawInputLanes<L>) -> Pair<L> {
+        let (k1, k2) = (g.at(Param::K1), g.at(Param::K2));
+        let (epsilon, psi, varpi) = (g.at(Param::Epsilon), g.at(Param::Psi), g.at(Param::Varpi));
         let mut bracket = [Lanes::splat(0.0); 2];
         for i in 0..2 {
             let (e, e_dot) = (input.e[i], input.e_dot[i]);
             let mut s = e_dot;
             let mut b = input.theta_d_ddot[i] - input.xhat3[i];
             if self.linear {
-                s = s + p.k1[i] * e;
-                b = b + p.k1[i] * e_dot;
+                s = s + k1[i] * e;
+                b = b + k1[i] * e_dot;
             }
             if self.terminal {
                 // |e|^(r−1), and sig^r(e) = |e|^(r−1) e.
                 let pow = pow(e.abs(), self.ratio - 1.0);
-                s = s + p.k2[i] * pow * e;
-                b = b + self.ratio * p.k2[i] * pow * e_dot;
+                s = s + k2[i] * pow * e;
+                b = b + self.ratio * k2[i] * pow * e_dot;
             }
-            bracket[i] = b + p.epsilon * tanh(s * p.psi) + p.varpi * s;
+            bracket[i] = b + epsilon[i] * tanh(s * psi[i]) + varpi[i] * s;
         }
         input.mass_matrix.mul(&bracket)
     }
@@ -419,8 +435,16 @@ macro_rules! sliding_law {
 
         impl ControlLaw for $name {
             #[inline(always)]
-            fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
-                self.0.torque(input)
+            fn torque_lanes<const L: usize>(
+                &self,
+                gains: &GainLanes<L>,
+                input: &LawInputLanes<L>,
+            ) -> Pair<L> {
+                self.0.torque(gains, input)
+            }
+
+            fn own_gains(&self) -> &Gains {
+                &self.0.gains
             }
         }
     };
@@ -444,22 +468,35 @@ sliding_law!(
 /// a disturbance observer, `β = 0` with one.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pd {
-    gains: PdGains,
+    gains: Gains,
+}
+
+/// The [`Gains`] of a classical law of `kind` built from `params`.
+fn classical_gains(params: &ClassicalParams, kind: LawKind) -> Result<Gains> {
+    params.validate()?;
+    Ok(Gains::new(
+        &Default::default(),
+        &Default::default(),
+        params,
+        kind,
+        &Default::default(),
+    ))
 }
 
 impl Pd {
     /// Builds the law from `params.pd`, after checking all of `params`.
     pub fn new(params: &ClassicalParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self { gains: params.pd })
+        Ok(Self {
+            gains: classical_gains(params, LawKind::Pd)?,
+        })
     }
 }
 
 /// `Kp e + Kd ė + β − Mw x̂3`, plus `extra` (PID's integral term).
 #[inline(always)]
 fn pd_torque<const L: usize>(
-    kp: &[f64; 2],
-    kd: &[f64; 2],
+    kp: &Pair<L>,
+    kd: &Pair<L>,
     extra: Pair<L>,
     input: &LawInputLanes<L>,
 ) -> Pair<L> {
@@ -472,9 +509,13 @@ fn pd_torque<const L: usize>(
 
 impl ControlLaw for Pd {
     #[inline(always)]
-    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
+    fn torque_lanes<const L: usize>(&self, g: &GainLanes<L>, input: &LawInputLanes<L>) -> Pair<L> {
         let zero = [Lanes::splat(0.0); 2];
-        pd_torque(&self.gains.kp, &self.gains.kd, zero, input)
+        pd_torque(g.at(Param::Kp), g.at(Param::Kd), zero, input)
+    }
+
+    fn own_gains(&self) -> &Gains {
+        &self.gains
     }
 }
 
@@ -483,30 +524,42 @@ impl ControlLaw for Pd {
 /// `I` is the error integral before this tick, advanced by [`Pid::integrate`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pid {
-    gains: PidGains,
+    gains: Gains,
 }
 
 impl Pid {
     /// Builds the law from `params.pid`, after checking all of `params`.
     pub fn new(params: &ClassicalParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self { gains: params.pid })
+        Ok(Self {
+            gains: classical_gains(params, LawKind::Pid)?,
+        })
     }
 
-    /// `I_{k+1} = clamp(I_k + e_k dt, −integral_limit, integral_limit)`.
+    /// `I_{k+1} = clamp(I_k + e_k dt, −integral_limit, integral_limit)`,
+    /// each lane with its own bound.
     #[inline(always)]
-    pub fn integrate<const L: usize>(&self, integral: &Pair<L>, e: &Pair<L>, dt: f64) -> Pair<L> {
-        let limit = self.gains.integral_limit;
-        std::array::from_fn(|i| (integral[i] + e[i] * dt).clamp(-limit[i], limit[i]))
+    pub fn integrate<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        integral: &Pair<L>,
+        e: &Pair<L>,
+        dt: f64,
+    ) -> Pair<L> {
+        let limit = g.at(Param::IntegralLimit);
+        std::array::from_fn(|i| (integral[i] + e[i] * dt).clamp_lanes(-limit[i], limit[i]))
     }
 }
 
 impl ControlLaw for Pid {
     #[inline(always)]
-    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
-        let g = &self.gains;
-        let integral = std::array::from_fn(|i| g.ki[i] * input.integral[i]);
-        pd_torque(&g.kp, &g.kd, integral, input)
+    fn torque_lanes<const L: usize>(&self, g: &GainLanes<L>, input: &LawInputLanes<L>) -> Pair<L> {
+        let ki = g.at(Param::Ki);
+        let integral = std::array::from_fn(|i| ki[i] * input.integral[i]);
+        pd_torque(g.at(Param::Kp), g.at(Param::Kd), integral, input)
+    }
+
+    fn own_gains(&self) -> &Gains {
+        &self.gains
     }
 }
 
@@ -515,26 +568,31 @@ impl ControlLaw for Pid {
 /// `x̂3 ≡ 0` without a disturbance observer, `β = 0` with one.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ctc {
-    gains: PdGains,
+    gains: Gains,
 }
 
 impl Ctc {
     /// Builds the law from `params.ctc`, after checking all of `params`.
     pub fn new(params: &ClassicalParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self { gains: params.ctc })
+        Ok(Self {
+            gains: classical_gains(params, LawKind::Ctc)?,
+        })
     }
 }
 
 impl ControlLaw for Ctc {
     #[inline(always)]
-    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
-        let g = &self.gains;
+    fn torque_lanes<const L: usize>(&self, g: &GainLanes<L>, input: &LawInputLanes<L>) -> Pair<L> {
+        let (kp, kd) = (g.at(Param::Kp), g.at(Param::Kd));
         let v: Pair<L> = std::array::from_fn(|i| {
-            input.theta_d_ddot[i] + g.kp[i] * input.e[i] + g.kd[i] * input.e_dot[i] - input.xhat3[i]
+            input.theta_d_ddot[i] + kp[i] * input.e[i] + kd[i] * input.e_dot[i] - input.xhat3[i]
         });
         let tau = input.mass_matrix.mul(&v);
         std::array::from_fn(|i| tau[i] + input.model_torque[i])
+    }
+
+    fn own_gains(&self) -> &Gains {
+        &self.gains
     }
 }
 
@@ -578,9 +636,15 @@ impl AnyLaw {
     /// The error integral after this tick: [`Pid::integrate`] for PID,
     /// unchanged for every other law.
     #[inline(always)]
-    pub fn integrate<const L: usize>(&self, integral: &Pair<L>, e: &Pair<L>, dt: f64) -> Pair<L> {
+    pub fn integrate<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        integral: &Pair<L>,
+        e: &Pair<L>,
+        dt: f64,
+    ) -> Pair<L> {
         match self {
-            AnyLaw::Pid(l) => l.integrate(integral, e, dt),
+            AnyLaw::Pid(l) => l.integrate(g, integral, e, dt),
             _ => *integral,
         }
     }
@@ -588,14 +652,25 @@ impl AnyLaw {
 
 impl ControlLaw for AnyLaw {
     #[inline(always)]
-    fn torque_lanes<const L: usize>(&self, input: &LawInputLanes<L>) -> Pair<L> {
+    fn torque_lanes<const L: usize>(&self, g: &GainLanes<L>, input: &LawInputLanes<L>) -> Pair<L> {
         match self {
-            AnyLaw::Gftsmc(l) => l.torque_lanes(input),
-            AnyLaw::Smc(l) => l.torque_lanes(input),
-            AnyLaw::Ftsmc(l) => l.torque_lanes(input),
-            AnyLaw::Pd(l) => l.torque_lanes(input),
-            AnyLaw::Pid(l) => l.torque_lanes(input),
-            AnyLaw::Ctc(l) => l.torque_lanes(input),
+            AnyLaw::Gftsmc(l) => l.torque_lanes(g, input),
+            AnyLaw::Smc(l) => l.torque_lanes(g, input),
+            AnyLaw::Ftsmc(l) => l.torque_lanes(g, input),
+            AnyLaw::Pd(l) => l.torque_lanes(g, input),
+            AnyLaw::Pid(l) => l.torque_lanes(g, input),
+            AnyLaw::Ctc(l) => l.torque_lanes(g, input),
+        }
+    }
+
+    fn own_gains(&self) -> &Gains {
+        match self {
+            AnyLaw::Gftsmc(l) => l.own_gains(),
+            AnyLaw::Smc(l) => l.own_gains(),
+            AnyLaw::Ftsmc(l) => l.own_gains(),
+            AnyLaw::Pd(l) => l.own_gains(),
+            AnyLaw::Pid(l) => l.own_gains(),
+            AnyLaw::Ctc(l) => l.own_gains(),
         }
     }
 }
@@ -776,15 +851,16 @@ mod tests {
         let pid = Pid::new(&c).unwrap();
         let (dt, e) = (1e-3, [Lanes([3.0]), Lanes([-4.0])]);
         let mut integral = [Lanes([0.0]); 2];
-        integral = pid.integrate(&integral, &e, dt);
+        let g = GainLanes::splat(pid.own_gains());
+        integral = pid.integrate(&g, &integral, &e, dt);
         assert_eq!([integral[0].0[0], integral[1].0[0]], [3e-3, -4e-3]);
         for _ in 0..100 {
-            integral = pid.integrate(&integral, &e, dt);
+            integral = pid.integrate(&g, &integral, &e, dt);
         }
         assert_eq!([integral[0].0[0], integral[1].0[0]], [0.01, -0.02]);
         // Only PID integrates.
         let pd = AnyLaw::Pd(Pd::new(&c).unwrap());
-        assert_eq!(pd.integrate(&integral, &e, dt), integral);
+        assert_eq!(pd.integrate(&g, &integral, &e, dt), integral);
     }
 
     #[test]

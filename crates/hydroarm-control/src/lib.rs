@@ -8,6 +8,7 @@
 
 mod baseline;
 mod error;
+mod gains;
 mod law;
 mod limiter;
 pub mod math;
@@ -17,6 +18,7 @@ pub use baseline::{
     list_baselines, Baseline, BaselineConfig, Command, CommandLanes, Velocity, PAPER_BASELINES,
 };
 pub use error::{ControlError, Result};
+pub use gains::{GainLanes, Gains, Param, Section, PARAMS};
 pub use law::{
     AnyLaw, ClassicalParams, ControlLaw, Ctc, Ftsmc, Gftsmc, LawInput, LawInputLanes, LawKind,
     ModelTerm, Pd, PdGains, Pid, PidGains, SlidingModeParams, Smc,

@@ -9,6 +9,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, Result};
+use crate::gains::{GainLanes, Gains, Param};
 
 /// Past this `μ t`, `exp(−μ t)` is below half an ulp of 1, so the ramp is
 /// exactly 1 and its `exp` is skipped without changing a bit.
@@ -68,41 +69,57 @@ impl Limiter {
         self.enabled
     }
 
-    /// The smooth-start factor `1 − exp(−μ t)`.
+    /// The smooth-start factor `1 − exp(−μ t)` with the limiter's own `μ`.
     #[inline]
     pub fn ramp(&self, t: f64) -> f64 {
-        self.ramp_lanes(Lanes([t])).0[0]
+        ramp_lanes(Lanes([self.params.mu]), Lanes([t])).0[0]
     }
 
-    /// [`Limiter::ramp`] for `L` lanes; `exp` is skipped once every lane is
-    /// past the ramp.
-    #[inline(always)]
-    pub fn ramp_lanes<const L: usize>(&self, t: Lanes<L>) -> Lanes<L> {
-        let x = t * self.params.mu;
-        let done = x.gt(Lanes::splat(RAMP_DONE));
-        if done.all() {
-            return Lanes::splat(1.0);
-        }
-        done.select(Lanes::splat(1.0), 1.0 - exp(-x))
-    }
-
-    /// The applied torque for the commanded `τw` at time `t`.
+    /// The applied torque for the commanded `τw` at time `t`, with the
+    /// limiter's own `μ` and `φ`.
     #[inline]
     pub fn apply(&self, tau_w: &Vector2<f64>, t: f64) -> Vector2<f64> {
-        let tau = self.apply_lanes(&[Lanes([tau_w[0]]), Lanes([tau_w[1]])], Lanes([t]));
+        let mut gains = Gains::default();
+        gains.set(Param::Mu, [self.params.mu; 2]);
+        gains.set(Param::PhiMax, [self.params.phi_max; 2]);
+        let tau = self.apply_lanes(
+            &GainLanes::splat(&gains),
+            &[Lanes([tau_w[0]]), Lanes([tau_w[1]])],
+            Lanes([t]),
+        );
         Vector2::new(tau[0].0[0], tau[1].0[0])
     }
 
-    /// [`Limiter::apply`] for `L` lanes, each at its own time `t`.
+    /// [`Limiter::apply`] for `L` lanes, each at its own time `t` with its
+    /// own `μ` and `φ` (per joint).
     #[inline(always)]
-    pub fn apply_lanes<const L: usize>(&self, tau_w: &Pair<L>, t: Lanes<L>) -> Pair<L> {
+    pub fn apply_lanes<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        tau_w: &Pair<L>,
+        t: Lanes<L>,
+    ) -> Pair<L> {
         if !self.enabled {
             return *tau_w;
         }
-        let ramp = self.ramp_lanes(t);
-        let phi = self.params.phi_max;
-        tau_w.map(|x| (x * ramp).clamp(-phi, phi))
+        let (mu, phi) = (g.at(Param::Mu), g.at(Param::PhiMax));
+        std::array::from_fn(|j| {
+            let ramp = ramp_lanes(mu[j], t);
+            (tau_w[j] * ramp).clamp_lanes(-phi[j], phi[j])
+        })
     }
+}
+
+/// The smooth-start factor `1 − exp(−μ t)` for `L` lanes; `exp` is skipped
+/// once every lane is past the ramp.
+#[inline(always)]
+fn ramp_lanes<const L: usize>(mu: Lanes<L>, t: Lanes<L>) -> Lanes<L> {
+    let x = t * mu;
+    let done = x.gt(Lanes::splat(RAMP_DONE));
+    if done.all() {
+        return Lanes::splat(1.0);
+    }
+    done.select(Lanes::splat(1.0), 1.0 - exp(-x))
 }
 
 #[cfg(test)]

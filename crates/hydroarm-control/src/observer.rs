@@ -28,6 +28,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, Result};
+use crate::gains::{GainLanes, Gains, Param};
 
 /// The estimates `x̂1` (angle), `x̂2` (velocity), `x̂3` (lumped disturbance),
 /// and the rest of the controller's state: the PID law's error integral,
@@ -203,13 +204,22 @@ pub(crate) fn pair(v: &Vector2<f64>) -> Pair<1> {
 /// `θ̈ = x3 + Mw⁻¹ τ`.
 pub trait Observer {
     /// The right-hand side terms that do not depend on the input, for `L`
-    /// lanes (each lane its own joint pair).
-    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L>;
+    /// lanes (each lane its own joint pair and its own gains).
+    fn rates_lanes<const L: usize>(
+        &self,
+        gains: &GainLanes<L>,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+    ) -> RatesLanes<L>;
 
     /// The right-hand side terms that do not depend on the input.
-    fn rates(&self, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
-        self.rates_lanes(&ObserverLanes::from(xhat), &pair(y))
-            .get(0)
+    fn rates(&self, gains: &Gains, xhat: &ObserverState, y: &Vector2<f64>) -> ObserverRates {
+        self.rates_lanes(
+            &GainLanes::splat(gains),
+            &ObserverLanes::from(xhat),
+            &pair(y),
+        )
+        .get(0)
     }
 }
 
@@ -282,36 +292,46 @@ impl ObserverParams {
         }
         Ok(())
     }
+}
 
-    /// The validated gains `[k1, k2, k3]`.
-    fn gains(&self) -> Result<[f64; 3]> {
-        self.validate()?;
-        Ok([self.k1, self.k2, self.k3])
-    }
+/// The lanes of the gains `k1, k2, k3`.
+#[inline(always)]
+fn channel_gains<const L: usize>(g: &GainLanes<L>) -> [&Pair<L>; 3] {
+    [
+        g.at(Param::ObserverK1),
+        g.at(Param::ObserverK2),
+        g.at(Param::ObserverK3),
+    ]
 }
 
 /// Linear ESO (paper ref. \[28\]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Eso {
-    k: [f64; 3],
-}
+pub struct Eso;
 
 impl Eso {
-    /// Builds the observer from the gains `k1, k2, k3` of `params`.
+    /// Builds the observer after checking `params` (whose gains `k1, k2,
+    /// k3` come with each call, [`crate::Gains`]).
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        Ok(Self { k: params.gains()? })
+        params.validate()?;
+        Ok(Self)
     }
 }
 
 impl Observer for Eso {
     #[inline(always)]
-    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+    fn rates_lanes<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+    ) -> RatesLanes<L> {
+        let k = channel_gains(g);
         let mut out = RatesLanes::default();
         for i in 0..2 {
             let err = xhat.xhat1[i] - y[i];
-            out.xhat1_dot[i] = xhat.xhat2[i] - err * self.k[0];
-            out.xhat2_dot_free[i] = xhat.xhat3[i] - err * self.k[1];
-            out.xhat3_dot[i] = -err * self.k[2];
+            out.xhat1_dot[i] = xhat.xhat2[i] - err * k[0][i];
+            out.xhat2_dot_free[i] = xhat.xhat3[i] - err * k[1][i];
+            out.xhat3_dot[i] = -err * k[2][i];
         }
         out
     }
@@ -328,26 +348,30 @@ impl Observer for Eso {
 /// x̂̇3 = 0
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StateObserver {
-    k: [f64; 2],
-}
+pub struct StateObserver;
 
 impl StateObserver {
-    /// Builds the observer from the gains `k1, k2` of `params`.
+    /// Builds the observer after checking `params`.
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        let [k1, k2, _] = params.gains()?;
-        Ok(Self { k: [k1, k2] })
+        params.validate()?;
+        Ok(Self)
     }
 }
 
 impl Observer for StateObserver {
     #[inline(always)]
-    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+    fn rates_lanes<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+    ) -> RatesLanes<L> {
+        let k = channel_gains(g);
         let mut out = RatesLanes::default();
         for i in 0..2 {
             let err = xhat.xhat1[i] - y[i];
-            out.xhat1_dot[i] = xhat.xhat2[i] - err * self.k[0];
-            out.xhat2_dot_free[i] = -err * self.k[1];
+            out.xhat1_dot[i] = xhat.xhat2[i] - err * k[0][i];
+            out.xhat2_dot_free[i] = -err * k[1][i];
         }
         out
     }
@@ -355,29 +379,34 @@ impl Observer for StateObserver {
 
 /// Finite-time ESO of the paper's ref. \[29\]: `φ1 = φ2 = sig^¾`, `φ3 = sig^½`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FtesoRef29 {
-    k: [f64; 3],
-}
+pub struct FtesoRef29;
 
 impl FtesoRef29 {
-    /// Builds the observer from the gains `k1, k2, k3` of `params`.
+    /// Builds the observer after checking `params`.
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        Ok(Self { k: params.gains()? })
+        params.validate()?;
+        Ok(Self)
     }
 }
 
 impl Observer for FtesoRef29 {
     #[inline(always)]
-    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+    fn rates_lanes<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+    ) -> RatesLanes<L> {
+        let k = channel_gains(g);
         let mut out = RatesLanes::default();
         for i in 0..2 {
             let err = xhat.xhat1[i] - y[i];
             let s = sgn(err);
             let half = err.abs().sqrt();
             let three_quarters = half * half.sqrt();
-            out.xhat1_dot[i] = xhat.xhat2[i] - self.k[0] * three_quarters * s;
-            out.xhat2_dot_free[i] = xhat.xhat3[i] - self.k[1] * three_quarters * s;
-            out.xhat3_dot[i] = -self.k[2] * half * s;
+            out.xhat1_dot[i] = xhat.xhat2[i] - k[0][i] * three_quarters * s;
+            out.xhat2_dot_free[i] = xhat.xhat3[i] - k[1][i] * three_quarters * s;
+            out.xhat3_dot[i] = -k[2][i] * half * s;
         }
         out
     }
@@ -390,16 +419,15 @@ impl Observer for FtesoRef29 {
 /// other two powers are integer powers of `|x̃1|^α3`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fteso {
-    k: [f64; 3],
     alpha: [f64; 3],
-    eta: [f64; 3],
     multiples: Option<(u32, u32)>,
 }
 
 impl Fteso {
-    /// Builds the observer from `params`.
+    /// Builds the observer from the exponents of `params`, after checking
+    /// all of it (the gains `k` and `η` come with each call).
     pub fn new(params: &ObserverParams) -> Result<Self> {
-        let k = params.gains()?;
+        params.validate()?;
         let alpha = [params.alpha1, params.alpha2, params.alpha3];
         let multiple = |a: f64| {
             let r = a / alpha[2];
@@ -407,12 +435,7 @@ impl Fteso {
             ((r - n).abs() < 1e-9 && (1.0..=64.0).contains(&n)).then_some(n as u32)
         };
         let multiples = multiple(alpha[0]).zip(multiple(alpha[1]));
-        Ok(Self {
-            k,
-            alpha,
-            eta: [params.eta1, params.eta2, params.eta3],
-            multiples,
-        })
+        Ok(Self { alpha, multiples })
     }
 
     /// `(|x|^α1, |x|^α2, |x|^α3)` for `x ≥ 0`.
@@ -434,15 +457,22 @@ impl Fteso {
 
 impl Observer for Fteso {
     #[inline(always)]
-    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+    fn rates_lanes<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+    ) -> RatesLanes<L> {
+        let k = channel_gains(g);
+        let eta = [g.at(Param::Eta1), g.at(Param::Eta2), g.at(Param::Eta3)];
         let mut out = RatesLanes::default();
         for i in 0..2 {
             let err = xhat.xhat1[i] - y[i];
             let s = sgn(err);
             let (p1, p2, p3) = self.powers(err.abs());
-            out.xhat1_dot[i] = xhat.xhat2[i] - (self.k[0] * p1 + self.eta[0]) * s;
-            out.xhat2_dot_free[i] = xhat.xhat3[i] - (self.k[1] * p2 + self.eta[1]) * s;
-            out.xhat3_dot[i] = -(self.k[2] * p3 + self.eta[2]) * s;
+            out.xhat1_dot[i] = xhat.xhat2[i] - (k[0][i] * p1 + eta[0][i]) * s;
+            out.xhat2_dot_free[i] = xhat.xhat3[i] - (k[1][i] * p2 + eta[1][i]) * s;
+            out.xhat3_dot[i] = -(k[2][i] * p3 + eta[2][i]) * s;
         }
         out
     }
@@ -532,12 +562,17 @@ impl AnyObserver {
 
 impl Observer for AnyObserver {
     #[inline(always)]
-    fn rates_lanes<const L: usize>(&self, xhat: &ObserverLanes<L>, y: &Pair<L>) -> RatesLanes<L> {
+    fn rates_lanes<const L: usize>(
+        &self,
+        g: &GainLanes<L>,
+        xhat: &ObserverLanes<L>,
+        y: &Pair<L>,
+    ) -> RatesLanes<L> {
         match self {
-            AnyObserver::Eso(o) => o.rates_lanes(xhat, y),
-            AnyObserver::FtesoRef29(o) => o.rates_lanes(xhat, y),
-            AnyObserver::Fteso(o) => o.rates_lanes(xhat, y),
-            AnyObserver::None(o) => o.rates_lanes(xhat, y),
+            AnyObserver::Eso(o) => o.rates_lanes(g, xhat, y),
+            AnyObserver::FtesoRef29(o) => o.rates_lanes(g, xhat, y),
+            AnyObserver::Fteso(o) => o.rates_lanes(g, xhat, y),
+            AnyObserver::None(o) => o.rates_lanes(g, xhat, y),
         }
     }
 }
@@ -549,8 +584,20 @@ mod tests {
     /// Runs an observer on the double integrator `θ̈ = c` (a constant lumped
     /// disturbance, no input); returns the final estimates, the true angle and
     /// rate, and the mean of `x̂3` over the last tenth of the run.
+    /// The gains of `params` (the other sections at their defaults).
+    fn gains(params: &ObserverParams) -> Gains {
+        Gains::new(
+            params,
+            &Default::default(),
+            &Default::default(),
+            crate::LawKind::Gftsmc,
+            &Default::default(),
+        )
+    }
+
     fn run_on_double_integrator(
         obs: &impl Observer,
+        params: &ObserverParams,
         c: f64,
         dt: f64,
         steps: usize,
@@ -560,7 +607,7 @@ mod tests {
         let mut sum3 = Vector2::zeros();
         let window = steps / 10;
         for k in 0..steps {
-            let rates = obs.rates(&xhat, &th);
+            let rates = obs.rates(&gains(params), &xhat, &th);
             xhat = rates.euler_step(&xhat, &Vector2::zeros(), dt);
             th += w * dt + Vector2::repeat(0.5 * c * dt * dt);
             w += Vector2::repeat(c * dt);
@@ -585,7 +632,7 @@ mod tests {
         let dt = 1e-5;
         // Error dynamics are linear and autonomous: e(t) = P(t) e^{−ωt} with P quadratic.
         let errors = |steps: usize| {
-            let (xhat, th, _, _) = run_on_double_integrator(&eso, 2.0, dt, steps);
+            let (xhat, th, _, _) = run_on_double_integrator(&eso, &params, 2.0, dt, steps);
             (xhat.xhat1 - th).norm() + (xhat.xhat3 - Vector2::repeat(2.0)).norm() / omega.powi(2)
         };
         let (e1, e2) = (errors(50_000), errors(100_000)); // t = 0.5 s and 1 s
@@ -595,7 +642,7 @@ mod tests {
             rate > 0.8 * omega && rate < 1.05 * omega,
             "observed decay rate {rate}"
         );
-        let (xhat, _, w, _) = run_on_double_integrator(&eso, 2.0, dt, 100_000);
+        let (xhat, _, w, _) = run_on_double_integrator(&eso, &params, 2.0, dt, 100_000);
         assert!((xhat.xhat2 - w).norm() < 1e-4);
         assert!((xhat.xhat3 - Vector2::repeat(2.0)).norm() < 1e-2);
     }
@@ -607,7 +654,7 @@ mod tests {
             AnyObserver::new(ObserverKind::FtesoRef29, &params).unwrap(),
             AnyObserver::new(ObserverKind::Fteso, &params).unwrap(),
         ] {
-            let (xhat, th, w, mean3) = run_on_double_integrator(&obs, 3.0, 1e-4, 30_000);
+            let (xhat, th, w, mean3) = run_on_double_integrator(&obs, &params, 3.0, 1e-4, 30_000);
             assert!((xhat.xhat1 - th).norm() < 1e-5, "{obs:?}");
             assert!((xhat.xhat2 - w).norm() < 1e-2, "{obs:?}");
             // x̂3 rides a small discrete limit cycle (docs/model.md §11); its mean converges.
@@ -630,7 +677,7 @@ mod tests {
             integral: Vector2::zeros(),
         };
         let y = Vector2::new(0.0, 0.0);
-        let r = obs.rates(&xhat, &y);
+        let r = obs.rates(&gains(&p), &xhat, &y);
         for i in 0..2 {
             let e: f64 = xhat.xhat1[i];
             let sig = |a: f64| e.abs().powf(a) * e.signum();
@@ -643,7 +690,7 @@ mod tests {
         }
         // Zero innovation gives exactly the integrator chain (sgn(0) = 0).
         let calm = ObserverState { xhat1: y, ..xhat };
-        let r0 = obs.rates(&calm, &y);
+        let r0 = obs.rates(&gains(&p), &calm, &y);
         assert_eq!(r0.xhat1_dot, xhat.xhat2);
         assert_eq!(r0.xhat2_dot_free, xhat.xhat3);
         assert_eq!(r0.xhat3_dot, Vector2::zeros());
@@ -708,7 +755,7 @@ mod tests {
         let p = ObserverParams::default();
         let obs = AnyObserver::new(ObserverKind::None, &p).unwrap();
         // A ramp θ = θ0 + w t: no unmodelled acceleration, so the estimates converge exactly.
-        let (xhat, th, w, mean3) = run_on_double_integrator(&obs, 0.0, 1e-4, 20_000);
+        let (xhat, th, w, mean3) = run_on_double_integrator(&obs, &p, 0.0, 1e-4, 20_000);
         assert_eq!((xhat.xhat3, mean3), (Vector2::zeros(), Vector2::zeros()));
         assert!((xhat.xhat1 - th).norm() < 1e-9, "{xhat:?}");
         assert!((xhat.xhat2 - w).norm() < 1e-7, "{xhat:?}");
@@ -718,7 +765,7 @@ mod tests {
         for k in 0..50_000 {
             let t = k as f64 * dt;
             let y = Vector2::repeat(t.sin());
-            let rates = obs.rates(&xhat, &y);
+            let rates = obs.rates(&gains(&p), &xhat, &y);
             xhat = rates.euler_step(&xhat, &Vector2::repeat(-t.sin()), dt);
         }
         let t = 50_000.0 * dt;
@@ -730,7 +777,7 @@ mod tests {
         // A constant unmodelled acceleration c leaves the steady offset x̃1 = −c/k2
         // (docs/model.md §9.1); x̂3 still stays at zero.
         let c = 3.0;
-        let (xhat, th, _, _) = run_on_double_integrator(&obs, c, 1e-4, 30_000);
+        let (xhat, th, _, _) = run_on_double_integrator(&obs, &p, c, 1e-4, 30_000);
         let offset = xhat.xhat1 - th;
         for j in 0..2 {
             assert!((offset[j] + c / p.k2).abs() < 1e-2 * c / p.k2, "{offset}");

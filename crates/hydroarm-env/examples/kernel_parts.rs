@@ -4,7 +4,7 @@
 //! sampling, and the scenario sampling alone.
 //! `cargo run --release -p hydroarm-env --example kernel_parts`
 
-use hydroarm_control::{Baseline, ObserverLanes};
+use hydroarm_control::{Baseline, GainLanes, ObserverLanes};
 use hydroarm_env::tick::{tick, Block, Drive, LoopSettings};
 use hydroarm_env::InstructionSet;
 use hydroarm_numerics::{Lanes, Mask};
@@ -46,12 +46,11 @@ fn controls(p: &mut Parts<'_>, n: usize) {
         [Lanes::splat(0.1); 2],
         [Lanes::splat(-0.2); 2],
     ];
+    let g = GainLanes::splat(b.gains());
     for k in 0..n {
-        let c = b.command_lanes(&x, &y, &r);
-        let tau = b
-            .limiter()
-            .apply_lanes(&c.tau_w, Lanes::splat(k as f64 * 1e-4));
-        x = black_box(b.observe_lanes(&x, &c, &tau, 1e-4));
+        let c = b.command_lanes(&g, &x, &y, &r);
+        let tau = b.limit_lanes(&g, &c.tau_w, Lanes::splat(k as f64 * 1e-4));
+        x = black_box(b.observe_lanes(&g, &x, &c, &tau, 1e-4));
     }
 }
 
@@ -59,10 +58,12 @@ fn controls(p: &mut Parts<'_>, n: usize) {
 fn ticks(p: &mut Parts<'_>, n: usize) {
     let mut block = Block::<L>::default();
     let drive = Drive::baseline();
+    let gains = GainLanes::splat(p.baseline.gains());
     for _ in 0..n {
         black_box(tick(
             p.settings,
             p.baseline,
+            &gains,
             p.model,
             &mut p.scenarios,
             &mut p.rngs,

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check, check_in, invalid, Result};
 use crate::recovery::RecoveryConfig;
+use crate::schedule::{ControllerRanges, Schedule, ScheduleConfig};
 
 /// How the agent's action becomes the commanded torque.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -20,6 +21,25 @@ pub enum Control {
     Direct,
     /// `τw = baseline τw + a · residual_scale`: the agent corrects the baseline.
     Residual,
+    /// The action scales the baseline's scheduled parameters (`schedule`) by
+    /// `exp(a · ln R)` for the step: the agent schedules the gains.
+    Gains,
+    /// Both: the first two components are a residual torque as in
+    /// `residual`, the rest scale the scheduled parameters as in `gains`.
+    #[serde(rename = "gains+residual")]
+    GainsResidual,
+}
+
+impl Control {
+    /// Whether the action schedules the baseline's parameters.
+    pub fn schedules(self) -> bool {
+        matches!(self, Control::Gains | Control::GainsResidual)
+    }
+
+    /// Whether the action carries a torque (direct or residual).
+    pub fn has_torque(self) -> bool {
+        self != Control::Gains
+    }
 }
 
 /// What happens to an environment whose episode ended (Gymnasium's modes).
@@ -116,8 +136,9 @@ pub const MAX_EPISODE_STEPS: f64 = 1e9;
 pub type Range = [f64; 2];
 
 /// Per-episode uniform ranges of the true plant's parameters; `None` keeps
-/// the value of `plant`. The baseline's nominal model is not randomised.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+/// the value of `plant`. The baseline's nominal model is not randomised;
+/// its parameters may be (`controller`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Randomization {
     /// Drag coefficient range.
@@ -132,6 +153,10 @@ pub struct Randomization {
     pub m2: Option<Range>,
     /// Water density range (kg/m³).
     pub rho: Option<Range>,
+    /// Ranges of the baseline's parameters by key (`law.k1`, `observer.k3`,
+    /// `limiter.mu`, …; docs/model.md §12.2), each joint drawn on its own;
+    /// they replace the environment's values for the episode.
+    pub controller: std::collections::BTreeMap<String, Range>,
 }
 
 /// Where an episode starts.
@@ -173,6 +198,9 @@ pub struct ObservationConfig {
     pub disturbance_scale: f64,
     /// Appends the true state `θ, θ̇ / velocity_scale`.
     pub privileged: bool,
+    /// Appends the measured tracking error `θd − y` averaged over the agent
+    /// step's ticks (`/ error_scale`).
+    pub mean_error: bool,
 }
 
 impl Default for ObservationConfig {
@@ -184,6 +212,7 @@ impl Default for ObservationConfig {
             acceleration_scale: 5.0,
             disturbance_scale: 50.0,
             privileged: false,
+            mean_error: false,
         }
     }
 }
@@ -235,6 +264,8 @@ pub struct EnvConfig {
     pub baseline: String,
     /// Residual torque per unit action (N·m).
     pub residual_scale: f64,
+    /// The parameters the `gains` and `gains+residual` modes schedule.
+    pub schedule: ScheduleConfig,
     /// The baseline's observer gains (`k1, k2, k3`, the FTESO's `alpha1..3`
     /// and `eta1..3`); the paper's Table 3 by default.
     pub observer_params: ObserverParams,
@@ -299,6 +330,7 @@ impl Default for EnvConfig {
             control: Control::Direct,
             baseline: "fteso-gftsmc".to_owned(),
             residual_scale: 5.0,
+            schedule: ScheduleConfig::default(),
             observer_params: ObserverParams::default(),
             law_params: SlidingModeParams::default(),
             classical_params: ClassicalParams::default(),
@@ -502,9 +534,36 @@ impl EnvConfig {
             .map_err(|e| prefix("classical_params", e.into()))?;
         hydroarm_control::Limiter::new(self.limiter, true)
             .map_err(|e| prefix("limiter", e.into()))?;
-        hydroarm_control::Baseline::new(self.baseline_config()?)?;
+        let baseline = hydroarm_control::Baseline::new(self.baseline_config()?)?;
+        self.controller_plan(&baseline)?;
         self.scenario().validate()?;
         Ok(())
+    }
+
+    /// The schedule of the control mode (empty unless it schedules) and the
+    /// controller's randomisation ranges, checked together: every value a
+    /// schedule can reach from the config's gains or a randomised corner
+    /// must lie in its parameter's domain.
+    pub fn controller_plan(
+        &self,
+        baseline: &hydroarm_control::Baseline,
+    ) -> Result<(Schedule, ControllerRanges)> {
+        let ranges = ControllerRanges::new(&self.randomize.controller, baseline)?;
+        let schedule = if self.control.schedules() {
+            Schedule::new(&self.schedule, baseline)?
+        } else {
+            Schedule::none()
+        };
+        let (lo, hi) = ranges.corners(baseline.gains());
+        schedule.check_corners(&lo, &hi, "the configured or randomised")?;
+        Ok((schedule, ranges))
+    }
+
+    /// Action components per environment: 2 (a torque) in the `direct` and
+    /// `residual` modes; 2 per scheduled parameter in `gains`, plus 2 in
+    /// `gains+residual`.
+    pub fn action_dim(&self, schedule: &Schedule) -> usize {
+        2 * (usize::from(self.control.has_torque()) + schedule.knobs().len())
     }
 }
 

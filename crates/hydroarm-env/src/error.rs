@@ -15,12 +15,14 @@ pub enum EnvError {
         reason: String,
     },
     /// An action value that is NaN or infinite.
-    #[error("invalid action: environment {env} joint {joint} is {value}; actions must be finite")]
+    #[error(
+        "invalid action: environment {env} component {component} is {value}; actions must be finite"
+    )]
     InvalidAction {
         /// The environment's index in the batch.
         env: usize,
-        /// The joint (0 or 1).
-        joint: usize,
+        /// The action component (the joint in the direct and residual modes).
+        component: usize,
         /// The rejected value.
         value: f64,
     },

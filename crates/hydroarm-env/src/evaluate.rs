@@ -5,7 +5,7 @@
 //! [`crate::VecEnv`] runs, so a residual environment with zero actions
 //! reproduces it bit for bit.
 
-use hydroarm_control::{Baseline, BaselineConfig};
+use hydroarm_control::{Baseline, BaselineConfig, GainLanes};
 use hydroarm_numerics::Mask;
 use hydroarm_plant::{Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
@@ -46,6 +46,10 @@ pub struct EvaluateConfig {
     pub continuous_disturbance: bool,
     /// When an impulse counts as recovered from (docs/model.md §13).
     pub recovery: RecoveryConfig,
+    /// Per-joint values of the baseline's parameters by key (`law.k1`,
+    /// `observer.k3`, …; docs/model.md §12.1) over those of `baseline`, as an
+    /// environment takes them per lane.
+    pub controller: std::collections::BTreeMap<String, [f64; 2]>,
 }
 
 impl Default for EvaluateConfig {
@@ -62,6 +66,7 @@ impl Default for EvaluateConfig {
             initial_state: [0.0; 4],
             continuous_disturbance: false,
             recovery: RecoveryConfig::default(),
+            controller: Default::default(),
         }
     }
 }
@@ -271,10 +276,14 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     let lane = Lane::start(State::from_array(config.initial_state), &settings, &mut rng);
     let mut block = Block::<1>::gather(&[lane]);
     let drive = Drive::baseline();
+    let values: Vec<(String, [f64; 2])> = config.controller.clone().into_iter().collect();
+    let gains = crate::schedule::with_values(baseline.gains(), &baseline, &values, "controller")?;
+    let gains = GainLanes::splat(&gains);
     for _ in 0..ticks {
         let record = tick(
             &settings,
             &baseline,
+            &gains,
             &model,
             std::slice::from_mut(&mut scenario),
             std::slice::from_mut(&mut rng),
@@ -293,6 +302,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     traces.push(&final_record(
         &settings,
         &baseline,
+        &gains,
         &model,
         &mut scenario,
         &drive,

@@ -7,8 +7,9 @@
 //!   docs/model.md §13 (the paper's experiment); [`recovery`]: the
 //!   disturbance recovery time among them.
 //! - [`VecEnv`]: N environments stepped together, direct or residual control
-//!   over a baseline, with observations, rewards, termination, autoreset and
-//!   episode metrics.
+//!   over a baseline or the baseline's gains scheduled ([`schedule`]), each
+//!   environment with its own controller parameters, with observations,
+//!   rewards, termination, autoreset and episode metrics.
 #![warn(missing_docs)]
 
 mod config;
@@ -16,6 +17,7 @@ mod error;
 mod evaluate;
 mod metrics;
 pub mod recovery;
+pub mod schedule;
 pub mod tick;
 mod vec_env;
 
@@ -27,7 +29,8 @@ pub use error::{EnvError, Result};
 pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};
 pub use metrics::{Metrics, MetricsAccumulator, MetricsLanes, Sample, SampleLanes};
 pub use recovery::{RecoveryConfig, RecoveryRule, RECOVERY_CAPACITY};
+pub use schedule::{ControllerRanges, Knob, Schedule, ScheduleConfig};
 pub use vec_env::{
-    Buffers, Divergence, EnvSnapshot, Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
-    RENDER_WIDTH, REWARD_TERMS, THREAD_CAP_VARIABLES,
+    Buffers, Divergence, EnvSnapshot, Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES,
+    PRIVILEGED_FEATURES, RENDER_WIDTH, REWARD_TERMS, THREAD_CAP_VARIABLES,
 };

@@ -19,7 +19,7 @@
 //!    `d_w(t_k)` and the current `u_c(t_k)` held (or the disturbance and the
 //!    current sampled at the stage times when declared continuous).
 
-use hydroarm_control::{Baseline, CommandLanes, ObserverLanes, ObserverState};
+use hydroarm_control::{Baseline, CommandLanes, GainLanes, ObserverLanes, ObserverState};
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::{Current, Flow, Model, State, StateLanes};
 use hydroarm_scenario::{CurrentSignal, RefSample, Scenario, ScenarioRng};
@@ -354,6 +354,7 @@ impl<const L: usize> BlockRecord<L> {
 fn control<const L: usize>(
     settings: &LoopSettings,
     baseline: &Baseline,
+    gains: &GainLanes<L>,
     scenarios: &mut [Scenario],
     drive: &Drive<L>,
     alive: Mask<L>,
@@ -381,7 +382,7 @@ fn control<const L: usize>(
             set_flow(&mut flow, l, scenario.sample_current(t.0[l]));
         }
     }
-    let command = baseline.command_lanes(&block.xhat, &block.y, &reference);
+    let command = baseline.command_lanes(gains, &block.xhat, &block.y, &reference);
     let tau_w = match drive.mode {
         DriveMode::Baseline => command.tau_w,
         DriveMode::Residual => [
@@ -390,7 +391,7 @@ fn control<const L: usize>(
         ],
         DriveMode::Direct => drive.torque,
     };
-    let tau = baseline.limiter().apply_lanes(&tau_w, t);
+    let tau = baseline.limit_lanes(gains, &tau_w, t);
     let record = BlockRecord {
         t,
         state: block.state,
@@ -420,8 +421,9 @@ fn previous_tick_time(tick: u64, settings: &LoopSettings) -> f64 {
 }
 
 /// One full control tick of the lanes in `alive`; advances each of them by
-/// `dt_ctrl`. `scenarios[l]` and `rngs[l]` belong to lane `l`; lanes past
-/// their end must not be alive. Lanes not alive are left as they are.
+/// `dt_ctrl`. `scenarios[l]`, `rngs[l]` and lane `l` of `gains` (the
+/// controller's parameters) belong to lane `l`; lanes past their end must
+/// not be alive. Lanes not alive are left as they are.
 ///
 /// If a lane's plant or observer state stops being finite, the lane keeps
 /// its last finite state and its record says so through
@@ -431,6 +433,7 @@ fn previous_tick_time(tick: u64, settings: &LoopSettings) -> f64 {
 pub fn tick<const L: usize>(
     settings: &LoopSettings,
     baseline: &Baseline,
+    gains: &GainLanes<L>,
     model: &Model<L>,
     scenarios: &mut [Scenario],
     rngs: &mut [ScenarioRng],
@@ -438,9 +441,9 @@ pub fn tick<const L: usize>(
     alive: Mask<L>,
     block: &mut Block<L>,
 ) -> BlockRecord<L> {
-    let (mut record, command) = control(settings, baseline, scenarios, drive, alive, block);
+    let (mut record, command) = control(settings, baseline, gains, scenarios, drive, alive, block);
     let tau = record.tau;
-    let xhat = baseline.observe_lanes(&block.xhat, &command, &tau, settings.dt_ctrl);
+    let xhat = baseline.observe_lanes(gains, &block.xhat, &command, &tau, settings.dt_ctrl);
     let h = settings.dt_ctrl / settings.n_sub as f64;
     let mut next = block.state;
     for j in 0..settings.n_sub {
@@ -512,6 +515,7 @@ pub fn tick<const L: usize>(
 pub fn final_record(
     settings: &LoopSettings,
     baseline: &Baseline,
+    gains: &GainLanes<1>,
     model: &Model<1>,
     scenario: &mut Scenario,
     drive: &Drive<1>,
@@ -520,6 +524,7 @@ pub fn final_record(
     let (record, _) = control(
         settings,
         baseline,
+        gains,
         std::slice::from_mut(scenario),
         drive,
         Mask::splat(true),

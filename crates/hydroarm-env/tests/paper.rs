@@ -138,6 +138,7 @@ fn traces_follow_the_execution_order() {
         };
         // Steps 1–3: measure (no noise), observer right-hand side, law, limiter.
         let cmd = baseline.command(
+            baseline.gains(),
             &xhat,
             &theta,
             &pair(g("theta_d"), k),
@@ -145,7 +146,7 @@ fn traces_follow_the_execution_order() {
             &pair(g("theta_d_ddot"), k),
         );
         assert_eq!(cmd.tau_w, pair(g("tau_w"), k), "tick {k}: law");
-        let tau = baseline.limit(&cmd.tau_w, tr.t[k]);
+        let tau = baseline.limit(baseline.gains(), &cmd.tau_w, tr.t[k]);
         assert_eq!(tau, pair(g("tau"), k), "tick {k}: limiter");
         // Step 4: Euler observer step with the applied torque.
         let next = cmd

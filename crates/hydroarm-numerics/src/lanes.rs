@@ -132,6 +132,19 @@ impl<const L: usize> Lanes<L> {
         })
     }
 
+    /// Each lane clamped to its own `[lo, hi]`, as [`Lanes::clamp`] does
+    /// (the same operations, so the same bits for splatted bounds).
+    #[inline(always)]
+    pub fn clamp_lanes(self, lo: Self, hi: Self) -> Self {
+        let mut out = self.0;
+        for l in 0..L {
+            let x = out[l];
+            let x = if x < lo.0[l] { lo.0[l] } else { x };
+            out[l] = if x > hi.0[l] { hi.0[l] } else { x };
+        }
+        Lanes(out)
+    }
+
     /// The raw bits of each lane.
     #[inline(always)]
     pub fn to_bits(self) -> Bits<L> {

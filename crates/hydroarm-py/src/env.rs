@@ -15,7 +15,7 @@ use std::time::Instant;
 use hydroarm_control::{list_baselines, BaselineConfig};
 use hydroarm_env::{
     evaluate as run_evaluate, Control, EnvConfig, EnvSnapshot, EvaluateConfig, Evaluation, Metrics,
-    Outputs, VecEnv, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
+    Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
 };
 use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -79,9 +79,12 @@ fn default_env_config(task: &str, control: &str) -> PyResult<String> {
     let control = match control {
         "direct" => Control::Direct,
         "residual" => Control::Residual,
+        "gains" => Control::Gains,
+        "gains+residual" => Control::GainsResidual,
         other => {
             return Err(config_error(format!(
-                "invalid config `control` = {other:?}: must be 'direct' or 'residual'"
+                "invalid config `control` = {other:?}: must be 'direct', 'residual', 'gains' \
+                 or 'gains+residual'"
             )))
         }
     };
@@ -316,11 +319,11 @@ impl PyVecEnv {
         Ok(())
     }
 
-    /// Steps every environment with `actions` of shape `(num_envs, 2)`.
+    /// Steps every environment with `actions` of shape `(num_envs, action_dim)`.
     fn step(slf: &Bound<'_, Self>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
         let py = slf.py();
         let mut this = write(slf)?;
-        let n = this.env.num_envs();
+        let (n, a) = (this.env.num_envs(), this.env.action_dim());
         let (array, copied, widened);
         let values: &[f64] = if let Ok(single) = actions.cast::<PyArray2<f32>>() {
             // float32, the dtype of the action space: widened here (exactly),
@@ -328,7 +331,7 @@ impl PyVecEnv {
             let single = single
                 .try_readonly()
                 .map_err(|e| action_error(PyValueError::new_err(format!("actions: {e}"))))?;
-            check_shape("actions", single.shape(), &[n, 2]).map_err(action_error)?;
+            check_shape("actions", single.shape(), &[n, a]).map_err(action_error)?;
             widened = single
                 .as_array()
                 .iter()
@@ -337,7 +340,7 @@ impl PyVecEnv {
             &widened
         } else {
             array = as_f64_array(actions, "actions").map_err(action_error)?;
-            check_shape("actions", array.shape(), &[n, 2]).map_err(action_error)?;
+            check_shape("actions", array.shape(), &[n, a]).map_err(action_error)?;
             match array.as_slice() {
                 Ok(slice) => slice,
                 Err(_) => {
@@ -346,7 +349,7 @@ impl PyVecEnv {
                 }
             }
         };
-        check_finite("actions", values, &[n, 2]).map_err(action_error)?;
+        check_finite("actions", values, &[n, a]).map_err(action_error)?;
         this.with_outputs(py, |env, out| env.step(values, out))
             .map_err(NativeError::from)?;
         Ok(())
@@ -392,6 +395,53 @@ impl PyVecEnv {
             .with_outputs(py, |env, out| env.restore(index, &snapshot, out))
             .map_err(NativeError::from)?;
         Ok(())
+    }
+
+    /// The controller parameters environment `index` runs with now (the
+    /// episode's, scaled by the last action's factors in the gains modes):
+    /// `{key: (joint 1, joint 2)}` for every parameter the baseline uses.
+    fn controller(slf: &Bound<'_, Self>, index: usize) -> PyResult<Vec<(String, [f64; 2])>> {
+        let this = read(slf)?;
+        this.check_index(index)?;
+        Ok(this.env.named_values(&this.env.controller(index)))
+    }
+
+    /// Environment `index`'s controller parameters for its episode, before
+    /// any scheduling.
+    fn episode_controller(
+        slf: &Bound<'_, Self>,
+        index: usize,
+    ) -> PyResult<Vec<(String, [f64; 2])>> {
+        let this = read(slf)?;
+        this.check_index(index)?;
+        Ok(this.env.named_values(&this.env.episode_controller(index)))
+    }
+
+    /// Sets named controller parameters of environments (from their next
+    /// reset on): `entries` is `[(index, [(key, (joint 1, joint 2)), ...]), ...]`.
+    /// A bad index, key or value raises and changes nothing.
+    fn set_controllers(
+        slf: &Bound<'_, Self>,
+        entries: Vec<(usize, Vec<(String, [f64; 2])>)>,
+    ) -> PyResult<()> {
+        write(slf)?
+            .env
+            .set_controllers(&entries)
+            .map_err(NativeError::from)?;
+        Ok(())
+    }
+
+    /// The scheduled parameters' keys in action order (empty unless `control`
+    /// is `gains` or `gains+residual`).
+    #[getter]
+    fn schedule(slf: &Bound<'_, Self>) -> PyResult<Vec<String>> {
+        Ok(read(slf)?.env.schedule().keys())
+    }
+
+    /// Action components per environment.
+    #[getter]
+    fn action_dim(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(read(slf)?.env.action_dim())
     }
 
     /// Number of environments.
@@ -443,12 +493,20 @@ impl PyVecEnv {
     }
 }
 
-/// Observation feature names, per joint, in order (privileged ones last).
+/// Observation feature names, per joint, in order: `previous_action` once
+/// per action channel of two (`channels`, the action's length / 2), then
+/// the privileged features, then the step-averaged error.
 #[pyfunction]
-fn observation_features(privileged: bool) -> Vec<&'static str> {
-    let mut out = OBSERVATION_FEATURES.to_vec();
+#[pyo3(signature = (privileged, channels = 1, mean_error = false))]
+fn observation_features(privileged: bool, channels: usize, mean_error: bool) -> Vec<&'static str> {
+    let (head, previous) = OBSERVATION_FEATURES.split_at(OBSERVATION_FEATURES.len() - 1);
+    let mut out = head.to_vec();
+    out.extend(std::iter::repeat_n(previous[0], channels));
     if privileged {
         out.extend(PRIVILEGED_FEATURES);
+    }
+    if mean_error {
+        out.push(MEAN_ERROR_FEATURE);
     }
     out
 }

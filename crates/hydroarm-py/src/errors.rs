@@ -301,14 +301,14 @@ mod tests {
                 (
                     EnvError::InvalidAction {
                         env: 0,
-                        joint: 1,
+                        component: 1,
                         value: f64::NAN,
                     },
                     Kind::Action,
                 ),
                 (
                     EnvError::WrongLength {
-                        what: "actions (2 per environment)",
+                        what: "actions (action_dim per environment)",
                         got: 3,
                         expected: 4,
                     },

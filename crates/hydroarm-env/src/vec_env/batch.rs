@@ -1,6 +1,7 @@
 //! The per-environment state of a batch, one array per part, and its
 //! splitting across threads at block boundaries.
 
+use hydroarm_control::Gains;
 use hydroarm_plant::Plant;
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioRng};
 use serde::{Deserialize, Serialize};
@@ -9,9 +10,21 @@ use super::{Outputs, Phase, Shared};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::tick::{Lane, BLOCK};
 
+/// What a new batch starts from.
+pub(super) struct Init<'a> {
+    /// The true plant before randomisation.
+    pub(super) plant: Plant,
+    /// A scenario of the configuration.
+    pub(super) scenario: &'a Scenario,
+    /// The configuration's controller parameters.
+    pub(super) gains: Gains,
+    /// Action components per environment.
+    pub(super) action_dim: usize,
+}
+
 /// Declares [`Batch`], [`Slots`], their splitting and the [`Parts`] of a
-/// snapshot from one list of
-/// `name: type = |index, plant, scenario| initial value` per environment.
+/// snapshot from one list of `name: type = |index, init| initial value`
+/// per environment.
 macro_rules! per_environment {
     ($($(#[$doc:meta])* $name:ident : $ty:ty = $init:expr;)*) => {
         /// Per-environment state, one array per part.
@@ -38,18 +51,19 @@ macro_rules! per_environment {
             }
 
             /// `num_envs` environments at their initial values.
-            pub(super) fn new(num_envs: usize, plant: Plant, scenario: &Scenario) -> Self {
-                Self { $($name: (0..num_envs).map(|i| ($init)(i, &plant, scenario)).collect(),)* }
+            pub(super) fn new(num_envs: usize, init: &Init<'_>) -> Self {
+                Self { $($name: (0..num_envs).map(|i| ($init)(i, init)).collect(),)* }
             }
 
             /// Views of every part and every output buffer, for a step or a reset.
             pub(super) fn slots<'a>(
                 &'a mut self,
                 out: Outputs<'a>,
-                commands: &'a [Option<[f64; 2]>],
+                actions: &'a [f64],
+                action_dim: usize,
                 seeds: &'a [Option<u64>],
             ) -> Slots<'a> {
-                Slots { $($name: &mut self.$name,)* out, commands, seeds, offset: 0 }
+                Slots { $($name: &mut self.$name,)* out, actions, action_dim, seeds, offset: 0 }
             }
         }
 
@@ -59,8 +73,10 @@ macro_rules! per_environment {
             $($(#[$doc])* pub(super) $name: &'a mut [$ty],)*
             /// The output buffers of these environments.
             pub(super) out: Outputs<'a>,
-            /// The action of a step, per environment.
-            pub(super) commands: &'a [Option<[f64; 2]>],
+            /// The (clipped) actions of a step, `action_dim` per environment.
+            pub(super) actions: &'a [f64],
+            /// Action components per environment.
+            pub(super) action_dim: usize,
             /// The seed of a reset, per environment.
             pub(super) seeds: &'a [Option<u64>],
             /// Index in the batch of the first environment here.
@@ -72,20 +88,22 @@ macro_rules! per_environment {
             fn split_at(self, mid: usize, obs_dim: usize) -> (Slots<'a>, Slots<'a>) {
                 $(let $name = self.$name.split_at_mut(mid);)*
                 let out = self.out.split_at(mid, obs_dim);
-                let commands = self.commands.split_at(mid);
+                let actions = self.actions.split_at(mid * self.action_dim);
                 let seeds = self.seeds.split_at(mid);
                 (
                     Slots {
                         $($name: $name.0,)*
                         out: out.0,
-                        commands: commands.0,
+                        actions: actions.0,
+                        action_dim: self.action_dim,
                         seeds: seeds.0,
                         offset: self.offset,
                     },
                     Slots {
                         $($name: $name.1,)*
                         out: out.1,
-                        commands: commands.1,
+                        actions: actions.1,
+                        action_dim: self.action_dim,
                         seeds: seeds.1,
                         offset: self.offset + mid,
                     },
@@ -97,25 +115,38 @@ macro_rules! per_environment {
 
 per_environment! {
     /// Closed-loop state: true plant, observer, tick, pending measurement.
-    lanes: Lane = |_i: usize, _: &Plant, _: &Scenario| Lane::default();
+    lanes: Lane = |_i: usize, _: &Init| Lane::default();
     /// The true plant of the episode (randomised at reset).
-    plants: Plant = |_i: usize, p: &Plant, _: &Scenario| *p;
+    plants: Plant = |_i: usize, init: &Init| init.plant;
     /// The episode's reference and disturbance, with their cursors.
-    scenarios: Scenario = |_i: usize, _: &Plant, s: &Scenario| s.clone();
+    scenarios: Scenario = |_i: usize, init: &Init| init.scenario.clone();
     /// The environment's random stream.
-    rngs: ScenarioRng = |i: usize, _: &Plant, _: &Scenario| stream_rng(0, i as u64);
+    rngs: ScenarioRng = |i: usize, _: &Init| stream_rng(0, i as u64);
+    /// The environment's controller parameters: the configuration's, or
+    /// those set for it ([`super::VecEnv::set_controller`]); later episodes
+    /// start from them.
+    pinned: Gains = |_i: usize, init: &Init| init.gains;
+    /// The episode's controller parameters: `pinned` with the randomised
+    /// ones drawn.
+    gains: Gains = |_i: usize, init: &Init| init.gains;
+    /// The parameters in use: the episode's, scaled by the last action's
+    /// factors in the gain-scheduling modes.
+    active: Gains = |_i: usize, init: &Init| init.gains;
     /// The running episode's metric sums.
-    metrics: MetricsAccumulator = |_i: usize, _: &Plant, _: &Scenario| MetricsAccumulator::default();
+    metrics: MetricsAccumulator = |_i: usize, _: &Init| MetricsAccumulator::default();
     /// The last finished episode's metrics.
-    finished: Metrics = |_i: usize, _: &Plant, _: &Scenario| Metrics::default();
+    finished: Metrics = |_i: usize, _: &Init| Metrics::default();
     /// Agent steps in the episode.
-    steps: u64 = |_i: usize, _: &Plant, _: &Scenario| 0;
-    /// The previous agent action (clipped).
-    prev_action: [f64; 2] = |_i: usize, _: &Plant, _: &Scenario| [0.0; 2];
+    steps: u64 = |_i: usize, _: &Init| 0;
+    /// The previous agent action (clipped), `action_dim` components.
+    prev_action: Vec<f64> = |_i: usize, init: &Init| vec![0.0; init.action_dim];
+    /// The measured tracking error `θd − y` averaged over the last agent
+    /// step's ticks (at the start of an episode, its first sample).
+    step_error: [f64; 2] = |_i: usize, _: &Init| [0.0; 2];
     /// The torque applied at the last tick.
-    last_tau: [f64; 2] = |_i: usize, _: &Plant, _: &Scenario| [0.0; 2];
+    last_tau: [f64; 2] = |_i: usize, _: &Init| [0.0; 2];
     /// Where the environment is in its episode.
-    phase: Phase = |_i: usize, _: &Plant, _: &Scenario| Phase::New;
+    phase: Phase = |_i: usize, _: &Init| Phase::New;
 }
 
 impl Slots<'_> {

@@ -2,6 +2,7 @@
 //! in vector registers, compiled once per instruction set and dispatched at
 //! run time.
 
+use hydroarm_control::GainLanes;
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::Model;
 use hydroarm_scenario::{Scenario, ScenarioRng};
@@ -22,6 +23,7 @@ pub(super) const NARROW_MAX: usize = 2;
 #[derive(Debug, Clone, Copy)]
 struct BlockTotals<const W: usize> {
     abs_e: Pair<W>,
+    measured_e: Pair<W>,
     tau_sq: Pair<W>,
     power: Pair<W>,
     last_tau: Pair<W>,
@@ -33,6 +35,7 @@ impl<const W: usize> Default for BlockTotals<W> {
     fn default() -> Self {
         Self {
             abs_e: [Lanes::splat(0.0); 2],
+            measured_e: [Lanes::splat(0.0); 2],
             tau_sq: [Lanes::splat(0.0); 2],
             power: [Lanes::splat(0.0); 2],
             last_tau: [Lanes::splat(0.0); 2],
@@ -47,6 +50,7 @@ impl<const W: usize> BlockTotals<W> {
         let v = |p: &Pair<W>| [p[0].0[l], p[1].0[l]];
         StepTotals {
             abs_e: v(&self.abs_e),
+            measured_e: v(&self.measured_e),
             tau_sq: v(&self.tau_sq),
             power: v(&self.power),
             ticks: self.ticks[l],
@@ -68,10 +72,14 @@ pub(super) fn step_block<const W: usize>(
     let config = &shared.config;
     let scale = match config.control {
         Control::Direct => shared.phi,
-        Control::Residual => config.residual_scale,
+        Control::Residual | Control::GainsResidual | Control::Gains => config.residual_scale,
     };
+    let (has_torque, dim) = (config.control.has_torque(), shared.action_dim);
+    let knobs = 2 * usize::from(has_torque);
     let mut alive = Mask::<W>::splat(false);
     let mut torque = [Lanes::<W>::splat(0.0); 2];
+    // Padding lanes run the configuration's parameters.
+    let mut gains = GainLanes::<W>::splat(shared.baseline.gains());
     for l in 0..n {
         let i = start + l;
         s.out.has_final[i] = false;
@@ -79,10 +87,16 @@ pub(super) fn step_block<const W: usize>(
             reset_one(shared, s, i);
             continue;
         }
-        let a = s.commands[i].expect("every environment has an action");
-        for j in 0..2 {
-            torque[j].0[l] = a[j] * scale;
+        let a = &s.actions[dim * i..dim * (i + 1)];
+        if has_torque {
+            for j in 0..2 {
+                torque[j].0[l] = a[j] * scale;
+            }
         }
+        if !shared.schedule.is_empty() {
+            s.active[i] = shared.schedule.apply(&s.gains[i], &a[knobs..]);
+        }
+        gains.set(l, &s.active[i]);
         alive.0[l] = true;
     }
     if !alive.any() {
@@ -91,7 +105,8 @@ pub(super) fn step_block<const W: usize>(
     let drive = Drive {
         mode: match config.control {
             Control::Direct => DriveMode::Direct,
-            Control::Residual => DriveMode::Residual,
+            Control::Residual | Control::GainsResidual => DriveMode::Residual,
+            Control::Gains => DriveMode::Baseline,
         },
         torque,
     };
@@ -108,6 +123,7 @@ pub(super) fn step_block<const W: usize>(
     };
     Frames {
         shared,
+        gains: &gains,
         model: &model,
         drive: &drive,
     }
@@ -136,6 +152,7 @@ struct BlockRun<'a, const W: usize> {
 /// instruction set.
 struct Frames<'a, const W: usize> {
     shared: &'a Shared,
+    gains: &'a GainLanes<W>,
     model: &'a Model<W>,
     drive: &'a Drive<W>,
 }
@@ -194,6 +211,7 @@ impl<const W: usize> Frames<'_, W> {
             let record = tick(
                 &shared.settings,
                 &shared.baseline,
+                self.gains,
                 self.model,
                 scenarios,
                 rngs,
@@ -206,6 +224,8 @@ impl<const W: usize> Frames<'_, W> {
             for j in 0..2 {
                 let t = totals.abs_e[j] + sample.tracking[j].abs();
                 totals.abs_e[j] = alive.select(t, totals.abs_e[j]);
+                let m = totals.measured_e[j] + (record.reference[0][j] - record.y[j]);
+                totals.measured_e[j] = alive.select(m, totals.measured_e[j]);
                 let u = sample.tau[j] / phi;
                 totals.tau_sq[j] = alive.select(totals.tau_sq[j] + u * u, totals.tau_sq[j]);
                 let p = totals.power[j] + (sample.tau[j] * sample.theta_dot[j]).abs();

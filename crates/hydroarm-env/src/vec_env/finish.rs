@@ -24,6 +24,8 @@ pub enum Divergence {
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct StepTotals {
     pub(super) abs_e: [f64; 2],
+    /// The sum of the measured tracking error `θd − y` over the ticks.
+    pub(super) measured_e: [f64; 2],
     pub(super) tau_sq: [f64; 2],
     pub(super) power: [f64; 2],
     pub(super) ticks: u32,
@@ -35,9 +37,10 @@ pub(super) struct StepTotals {
 /// the ticks of its agent step.
 pub(super) fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: &StepTotals) {
     let config = &shared.config;
-    let a = s.commands[i].expect("every environment has an action");
+    let dim = s.action_dim;
     let StepTotals {
         abs_e,
+        measured_e,
         tau_sq,
         power,
         ticks,
@@ -50,8 +53,14 @@ pub(super) fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: 
     let tracking = (abs_e[0] + abs_e[1]) / n;
     let torque = (tau_sq[0] + tau_sq[1]) / n;
     let power = (power[0] + power[1]) / n;
-    let prev = s.prev_action[i];
-    let action_rate = (a[0] - prev[0]).powi(2) + (a[1] - prev[1]).powi(2);
+    s.step_error[i] = [measured_e[0] / n, measured_e[1] / n];
+    let a = &s.actions[dim * i..dim * (i + 1)];
+    let prev = &mut s.prev_action[i];
+    let action_rate = a
+        .iter()
+        .zip(prev.iter())
+        .fold(0.0, |sum, (a, p)| sum + (a - p).powi(2));
+    prev.copy_from_slice(a);
     let w = &config.reward;
     s.out.rewards[i] =
         -tracking / w.e_scale - w.w_u * torque - w.w_da * action_rate - w.w_p * power;
@@ -61,7 +70,6 @@ pub(super) fn finish_step(shared: &Shared, s: &mut Slots<'_>, i: usize, totals: 
         action_rate,
         power,
     ]);
-    s.prev_action[i] = a;
     // The second line behind the config's domains: an observation or a reward
     // that would not be finite ends the episode as a divergence, and the
     // outputs carry zeros in its place.

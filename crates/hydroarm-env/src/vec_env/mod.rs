@@ -34,22 +34,23 @@ mod threads;
 
 use std::sync::Arc;
 
-use hydroarm_control::{Baseline, BaselineConfig};
+use hydroarm_control::{Baseline, BaselineConfig, Gains};
 use hydroarm_plant::{Plant, PlantParams, State};
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
 use serde::{Deserialize, Serialize};
 
 pub use buffers::{Buffers, Outputs, RENDER_WIDTH, REWARD_TERMS};
 pub use finish::Divergence;
-pub use observation::{OBSERVATION_FEATURES, PRIVILEGED_FEATURES};
+pub use observation::{MEAN_ERROR_FEATURE, OBSERVATION_FEATURES, PRIVILEGED_FEATURES};
 pub use threads::THREAD_CAP_VARIABLES;
 
 use crate::config::{Autoreset, EnvConfig, InstructionSet};
 use crate::error::{EnvError, Result};
 use crate::metrics::Metrics;
 use crate::recovery::RecoveryRule;
+use crate::schedule::{ControllerRanges, Schedule};
 use crate::tick::{LoopSettings, BLOCK};
-use batch::{run_split, Batch, Parts, Slots};
+use batch::{run_split, Batch, Init, Parts, Slots};
 use block::{step_block, NARROW_MAX};
 use reset::{fresh_outputs, reset_one};
 
@@ -59,6 +60,12 @@ pub(super) struct Shared {
     pub(super) config: EnvConfig,
     pub(super) scenario: ScenarioConfig,
     pub(super) baseline: Baseline,
+    /// The parameters the action schedules (empty unless a gains mode).
+    pub(super) schedule: Schedule,
+    /// The controller parameters drawn per episode.
+    pub(super) ranges: ControllerRanges,
+    /// Action components per environment.
+    pub(super) action_dim: usize,
     pub(super) settings: LoopSettings,
     /// The recovery rule of the episode metrics at `dt_ctrl`.
     pub(super) recovery: RecoveryRule,
@@ -84,7 +91,8 @@ pub(super) enum Phase {
 
 /// The complete state of one environment, from [`VecEnv::snapshot`]:
 /// plant, observer, pending measurement, scenario with its cursors and
-/// random streams, step counters, metric sums and episode phase.
+/// random streams, controller parameters, step counters, metric sums and
+/// episode phase.
 /// [`VecEnv::restore`] continues from it bit for bit.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EnvSnapshot {
@@ -99,7 +107,7 @@ pub struct EnvSnapshot {
 /// The first bytes of a serialised [`EnvSnapshot`].
 const SNAPSHOT_MAGIC: [u8; 4] = *b"HYAS";
 /// The layout version of [`EnvSnapshot`]; restoring another is an error.
-const SNAPSHOT_FORMAT: u32 = 2;
+const SNAPSHOT_FORMAT: u32 = 3;
 
 impl EnvSnapshot {
     /// The snapshot as bytes (postcard), for pickling and files.
@@ -141,7 +149,8 @@ pub struct VecEnv {
     shared: Shared,
     batch: Batch,
     pool: Option<rayon::ThreadPool>,
-    commands: Vec<Option<[f64; 2]>>,
+    /// The last step's clipped actions, `action_dim` per environment.
+    actions: Vec<f64>,
     seeds: Vec<Option<u64>>,
 }
 
@@ -154,13 +163,9 @@ impl VecEnv {
         }
         config.validate()?;
         let baseline = Baseline::new(config.baseline_config()?)?;
-        let obs_dim = 2
-            * (OBSERVATION_FEATURES.len()
-                + if config.observation.privileged {
-                    PRIVILEGED_FEATURES.len()
-                } else {
-                    0
-                });
+        let (schedule, ranges) = config.controller_plan(&baseline)?;
+        let action_dim = config.action_dim(&schedule);
+        let obs_dim = observation::obs_dim(&config.observation, action_dim);
         let scenario = config.scenario();
         let plant = Plant::new(config.plant)?;
         let mut rng = stream_rng(0, 0);
@@ -197,17 +202,128 @@ impl VecEnv {
             isa: config.instruction_set.resolve()?,
             snapshot_config: result_config(&config),
             scenario,
+            schedule,
+            ranges,
+            action_dim,
             baseline,
             config,
         };
         let n = num_envs;
+        let init = Init {
+            plant,
+            scenario: &placeholder,
+            gains: *baseline.gains(),
+            action_dim,
+        };
         Ok(Self {
-            batch: Batch::new(n, plant, &placeholder),
+            batch: Batch::new(n, &init),
             shared,
             pool,
-            commands: vec![None; n],
+            actions: vec![0.0; n * action_dim],
             seeds: vec![None; n],
         })
+    }
+
+    /// Action components per environment ([`EnvConfig::action_dim`]).
+    pub fn action_dim(&self) -> usize {
+        self.shared.action_dim
+    }
+
+    /// The parameters the action schedules, in action order (empty unless
+    /// the control mode schedules gains).
+    pub fn schedule(&self) -> &Schedule {
+        &self.shared.schedule
+    }
+
+    /// The controller parameters environment `i` runs with now: its
+    /// episode's, scaled by the last action's factors in the gain-scheduling
+    /// modes.
+    pub fn controller(&self, i: usize) -> Gains {
+        self.batch.active[i]
+    }
+
+    /// Environment `i`'s controller parameters for its episode (before any
+    /// scheduling): its own values with the randomised ones drawn.
+    pub fn episode_controller(&self, i: usize) -> Gains {
+        self.batch.gains[i]
+    }
+
+    /// Sets environment `i`'s controller parameters; they take effect at its
+    /// next reset and hold for later episodes (randomised parameters are
+    /// still drawn over them). Values outside a parameter's domain, or that
+    /// the schedule's range would take outside it, are an error that
+    /// changes nothing.
+    pub fn set_controller(&mut self, i: usize, gains: &Gains) -> Result<()> {
+        self.check_index(i)?;
+        self.check_controller(gains)?;
+        self.batch.pinned[i] = *gains;
+        Ok(())
+    }
+
+    /// The controller parameters environment `i` starts its episodes from.
+    pub fn pinned_controller(&self, i: usize) -> Gains {
+        self.batch.pinned[i]
+    }
+
+    /// The baseline every environment runs (its structure; the values of
+    /// its parameters are each environment's).
+    pub fn baseline(&self) -> &Baseline {
+        &self.shared.baseline
+    }
+
+    /// `gains`' values of the parameters the baseline uses, by key
+    /// (`law.k1`, …), in [`Param`](hydroarm_control::Param) order.
+    pub fn named_values(&self, gains: &Gains) -> Vec<(String, [f64; 2])> {
+        hydroarm_control::Param::ALL
+            .into_iter()
+            .filter(|&p| self.shared.baseline.uses(p))
+            .map(|p| (p.key(), gains.get(p)))
+            .collect()
+    }
+
+    /// Sets the named parameters of environment `i` (`law.k1` → joint 1,
+    /// joint 2) over its current values, as [`VecEnv::set_controller`]
+    /// does. A key that is not a parameter the baseline uses, or a value
+    /// outside its domain, is an error naming `controller.<key>` that
+    /// changes nothing.
+    pub fn set_controller_values(&mut self, i: usize, values: &[(String, [f64; 2])]) -> Result<()> {
+        self.set_controllers(&[(i, values.to_vec())])
+    }
+
+    /// [`VecEnv::set_controller_values`] for several environments at once:
+    /// every entry is checked before any is set, so an error changes nothing.
+    pub fn set_controllers(&mut self, entries: &[(usize, Vec<(String, [f64; 2])>)]) -> Result<()> {
+        let mut resolved = Vec::with_capacity(entries.len());
+        for (i, values) in entries {
+            resolved.push((*i, self.resolve_controller(*i, values)?));
+        }
+        for (i, gains) in resolved {
+            self.batch.pinned[i] = gains;
+        }
+        Ok(())
+    }
+
+    /// Environment `i`'s current values with `values` set, checked as
+    /// [`VecEnv::set_controller`] checks them.
+    fn resolve_controller(&self, i: usize, values: &[(String, [f64; 2])]) -> Result<Gains> {
+        self.check_index(i)?;
+        let gains = crate::schedule::with_values(
+            &self.batch.pinned[i],
+            &self.shared.baseline,
+            values,
+            "controller",
+        )?;
+        self.check_controller(&gains)?;
+        Ok(gains)
+    }
+
+    /// Checks `gains` as [`VecEnv::set_controller`] does.
+    fn check_controller(&self, gains: &Gains) -> Result<()> {
+        gains.validate()?;
+        let (lo, hi) = self.shared.ranges.corners(gains);
+        self.shared
+            .schedule
+            .check_corners(&lo, &hi, "the environment's")
     }
 
     /// Number of environments.
@@ -281,7 +397,8 @@ impl VecEnv {
             ));
         }
         self.batch.set_parts(i, snapshot.parts.clone());
-        let mut slots = self.batch.slots(out, &self.commands, &self.seeds);
+        let a = self.shared.action_dim;
+        let mut slots = self.batch.slots(out, &self.actions, a, &self.seeds);
         fresh_outputs(&self.shared, &mut slots, i);
         Ok(())
     }
@@ -328,7 +445,6 @@ impl VecEnv {
         }
         for i in 0..n {
             let selected = mask.is_none_or(|m| m[i]);
-            self.commands[i] = None;
             self.seeds[i] = match (selected, seeds, seed) {
                 (false, _, _) => None,
                 (true, Some(s), _) => Some(s[i]),
@@ -350,22 +466,23 @@ impl VecEnv {
         })
     }
 
-    /// Steps every environment with `actions` (`num_envs × 2`, row-major).
-    /// Actions are clipped to `[−1, 1]`. A non-finite action or a wrong
-    /// length is an error that leaves every environment untouched.
+    /// Steps every environment with `actions` (`num_envs × action_dim`,
+    /// row-major). Actions are clipped to `[−1, 1]`. A non-finite action or
+    /// a wrong length is an error that leaves every environment untouched.
     pub fn step(&mut self, actions: &[f64], out: Outputs<'_>) -> Result<()> {
         let n = self.num_envs();
-        if actions.len() != 2 * n {
+        let a = self.shared.action_dim;
+        if actions.len() != a * n {
             return Err(EnvError::WrongLength {
-                what: "actions (2 per environment)",
+                what: "actions (action_dim per environment)",
                 got: actions.len(),
-                expected: 2 * n,
+                expected: a * n,
             });
         }
         if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
             return Err(EnvError::InvalidAction {
-                env: k / 2,
-                joint: k % 2,
+                env: k / a,
+                component: k % a,
                 value: actions[k],
             });
         }
@@ -377,11 +494,10 @@ impl VecEnv {
                 }
                 _ => {}
             }
-            self.commands[i] = Some([
-                actions[2 * i].clamp(-1.0, 1.0),
-                actions[2 * i + 1].clamp(-1.0, 1.0),
-            ]);
             self.seeds[i] = None;
+        }
+        for (dst, src) in self.actions.iter_mut().zip(actions) {
+            *dst = src.clamp(-1.0, 1.0);
         }
         self.run(out, |shared, slots| {
             for start in (0..slots.len()).step_by(BLOCK) {
@@ -402,7 +518,8 @@ impl VecEnv {
     fn run(&mut self, out: Outputs<'_>, f: impl Fn(&Shared, &mut Slots<'_>) + Sync) -> Result<()> {
         let n = self.num_envs();
         out.check(n, self.shared.obs_dim)?;
-        let slots = self.batch.slots(out, &self.commands, &self.seeds);
+        let a = self.shared.action_dim;
+        let slots = self.batch.slots(out, &self.actions, a, &self.seeds);
         let shared = &self.shared;
         let grain = |threads: usize| n.div_ceil(BLOCK).div_ceil(4 * threads).max(1) * BLOCK;
         match &self.pool {

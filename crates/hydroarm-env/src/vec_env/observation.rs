@@ -3,8 +3,12 @@
 
 use super::batch::Slots;
 use super::{Shared, RENDER_WIDTH};
+use crate::config::ObservationConfig;
 
-/// Per-joint observation features, in order; each is two values (joint 1, joint 2).
+/// Per-joint observation features, in order; each is two values (joint 1,
+/// joint 2), but for `previous_action`, which is the whole previous action
+/// (two values per channel: the torque, then each scheduled parameter's
+/// `a = ln(factor) / ln R`).
 pub const OBSERVATION_FEATURES: [&str; 11] = [
     "tracking_error",
     "error_rate",
@@ -21,6 +25,17 @@ pub const OBSERVATION_FEATURES: [&str; 11] = [
 
 /// Features appended when `observation.privileged` is on.
 pub const PRIVILEGED_FEATURES: [&str; 2] = ["true_theta", "true_theta_dot"];
+
+/// The feature appended last when `observation.mean_error` is on.
+pub const MEAN_ERROR_FEATURE: &str = "mean_tracking_error";
+
+/// The length of an observation with `action_dim` action components.
+pub(super) fn obs_dim(o: &ObservationConfig, action_dim: usize) -> usize {
+    2 * (OBSERVATION_FEATURES.len() - 1)
+        + action_dim
+        + 2 * PRIVILEGED_FEATURES.len() * usize::from(o.privileged)
+        + 2 * usize::from(o.mean_error)
+}
 
 /// Clamps into `f32`'s finite range (observations stay finite whatever the state).
 fn to_f32(x: f64) -> f32 {
@@ -41,11 +56,14 @@ pub(super) fn write_observation(
     let t = lane.tick as f64 * shared.settings.dt_ctrl;
     let r = s.scenarios[i].sample_reference(t);
     let y = lane.y;
-    let command =
-        shared
-            .baseline
-            .command(&lane.xhat, &y, &r.theta_d, &r.theta_d_dot, &r.theta_d_ddot);
-    let a = s.prev_action[i];
+    let command = shared.baseline.command(
+        &s.active[i],
+        &lane.xhat,
+        &y,
+        &r.theta_d,
+        &r.theta_d_dot,
+        &r.theta_d_ddot,
+    );
     let d = shared.obs_dim;
     let buf = if final_slot {
         &mut s.out.final_obs[d * i..d * (i + 1)]
@@ -64,13 +82,23 @@ pub(super) fn write_observation(
         features[7][j] = r.theta_d_ddot[j] / o.acceleration_scale;
         features[8][j] = lane.xhat.xhat3[j] / o.disturbance_scale;
         features[9][j] = command.tau_w[j] / shared.phi;
-        features[10][j] = a[j];
-        features[11][j] = lane.state.theta[j] / o.angle_scale;
-        features[12][j] = lane.state.theta_dot[j] / o.velocity_scale;
+        features[10][j] = lane.state.theta[j] / o.angle_scale;
+        features[11][j] = lane.state.theta_dot[j] / o.velocity_scale;
+        features[12][j] = s.step_error[i][j] / o.error_scale;
     }
+    // The first ten features, the previous action, then the optional ones.
+    let head = features[..10].iter().flatten();
+    let privileged = features[10..12]
+        .iter()
+        .flatten()
+        .take(if o.privileged { 4 } else { 0 });
+    let mean = features[12].iter().take(if o.mean_error { 2 } else { 0 });
+    let values = head
+        .chain(s.prev_action[i].iter())
+        .chain(privileged)
+        .chain(mean);
     let mut finite = true;
-    for (k, v) in buf.iter_mut().enumerate() {
-        let x = features[k / 2][k % 2];
+    for (v, &x) in buf.iter_mut().zip(values) {
         finite &= x.is_finite();
         *v = if x.is_finite() { to_f32(x) } else { 0.0 };
     }

@@ -47,6 +47,12 @@ pub(super) fn reset_one(shared: &Shared, s: &mut Slots<'_>, i: usize) {
         }
     }
     s.plants[i] = Plant::new(params).expect("randomisation corners validated at construction");
+    let mut gains = s.pinned[i];
+    for &(p, range) in &shared.ranges.0 {
+        gains.set(p, [draw(rng, range), draw(rng, range)]);
+    }
+    s.gains[i] = gains;
+    s.active[i] = gains;
     let init = &config.initial_state;
     let (mut theta, mut theta_dot) = (Vector2::zeros(), Vector2::zeros());
     if init.relative_to_reference {
@@ -59,9 +65,11 @@ pub(super) fn reset_one(shared: &Shared, s: &mut Slots<'_>, i: usize) {
         theta_dot[j] += draw(rng, init.theta_dot);
     }
     s.lanes[i] = Lane::start(State { theta, theta_dot }, &shared.settings, rng);
+    let (r, y) = (s.scenarios[i].sample_reference(0.0), s.lanes[i].y);
+    s.step_error[i] = [r.theta_d[0] - y[0], r.theta_d[1] - y[1]];
     s.metrics[i] = MetricsAccumulator::default();
     s.steps[i] = 0;
-    s.prev_action[i] = [0.0; 2];
+    s.prev_action[i].fill(0.0);
     s.last_tau[i] = [0.0; 2];
     s.phase[i] = Phase::Running;
     fresh_outputs(shared, s, i);
