@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
@@ -47,6 +48,7 @@ RUNS = {
     "sac_direct": ("sac", "hydroarm/Tracking-v0"),
     "ppo_residual": ("ppo", "hydroarm/ResidualTracking-v0"),
     "sac_residual": ("sac", "hydroarm/ResidualTracking-v0"),
+    "sac_gains": ("sac", "hydroarm/GainScheduling-v0"),
 }
 
 
@@ -92,7 +94,7 @@ def test_train_writes_a_reproducible_run_folder(run_folders: dict[str, Path], na
     assert config["versions"]["hydroarm"] == hydroarm.__version__
     env_config = json.loads((folder / "env_config.json").read_text())
     assert env_config["reward"]["w_u"] == 0.02
-    assert env_config["control"] == ("residual" if "Residual" in env_id else "direct")
+    assert env_config["control"] == gym.spec(env_id).kwargs["control"]
     info = json.loads((folder / "train_info.json").read_text())
     assert info["timesteps"] >= 256
     final = info["final_eval"]
@@ -107,7 +109,7 @@ def test_evaluate_prints_the_table_and_baselines_match_hydroarm_evaluate(
     run_folders: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "results.json"
-    folders = [str(run_folders["sac_residual"]), str(run_folders["ppo_direct"])]
+    folders = [str(run_folders[name]) for name in ("sac_residual", "ppo_direct", "sac_gains")]
     argv = [*folders, "--sets", "paper", "tracking", "hard", "--episodes", "2"]
     argv += ["--env-kwargs", *EVAL_KWARGS, "--json", str(out), "--verify"]
     argv += ["--policy", "agents.examples:proportional_residual"]
@@ -115,7 +117,7 @@ def test_evaluate_prints_the_table_and_baselines_match_hydroarm_evaluate(
     assert agents_evaluate.main(argv) == 0
     text = capsys.readouterr().out
     assert "verify: ok" in text
-    for label in (*hydroarm.PAPER_BASELINES, "sac_residual", "ppo_direct", "mean|e| j1", "±"):
+    for label in (*hydroarm.PAPER_BASELINES, "sac_residual", "sac_gains", "mean|e| j1", "±"):
         assert label in text
     assert "| sac_residual |" in (tmp_path / "t.md").read_text()
     assert (tmp_path / "plots" / "hard_error.png").is_file()
@@ -123,7 +125,7 @@ def test_evaluate_prints_the_table_and_baselines_match_hydroarm_evaluate(
     results = json.loads(out.read_text())
     assert set(results["sets"]) == {"paper", "tracking", "hard"}
     rows = results["sets"]["tracking"]["rows"]
-    labels = {*hydroarm.PAPER_BASELINES, "sac_residual", "ppo_direct"}
+    labels = {*hydroarm.PAPER_BASELINES, "sac_residual", "ppo_direct", "sac_gains"}
     assert set(rows) == {*labels, "agents.examples:proportional_residual"}
     # The fteso-gftsmc row against hydroarm.evaluate's own metrics over [0, T],
     # which include the sample t = T that the episode (ticks [0, T)) does not.

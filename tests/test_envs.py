@@ -47,9 +47,19 @@ def make(env_id: str, **kwargs: Any) -> TrackingEnv:
     return env
 
 
-def actions_for(steps: int, n: int | None = None, seed: int = 0) -> NDArray[np.float32]:
+# The action length of each id at its default schedule (docs/model.md §12.2).
+ACTION_DIMS = {"hydroarm/GainScheduling-v0": 8, "hydroarm/ResidualGainScheduling-v0": 10}
+
+
+def dim_of(env_id: str) -> int:
+    return ACTION_DIMS.get(env_id, 2)
+
+
+def actions_for(
+    steps: int, n: int | None = None, seed: int = 0, dim: int = 2
+) -> NDArray[np.float32]:
     rng = np.random.default_rng(seed)
-    shape = (steps, 2) if n is None else (steps, n, 2)
+    shape = (steps, dim) if n is None else (steps, n, dim)
     return rng.uniform(-1.0, 1.0, size=shape).astype(np.float32)
 
 
@@ -77,6 +87,8 @@ def test_import_hydroarm_registers_every_id() -> None:
         "hydroarm/Tracking-v0",
         "hydroarm/ResidualTracking-v0",
         "hydroarm/PaperTracking-v0",
+        "hydroarm/GainScheduling-v0",
+        "hydroarm/ResidualGainScheduling-v0",
     }
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
@@ -110,12 +122,14 @@ def test_make_vec_returns_the_native_vector_env(env_id: str) -> None:
     assert type(envs) is TrackingVectorEnv
     assert envs.num_envs == 3
     assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
-    assert envs.single_observation_space == gym.spaces.Box(-np.inf, np.inf, (22,), np.float32)
-    assert envs.single_action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-    assert envs.observation_space.shape == (3, 22)
-    assert envs.action_space.shape == (3, 2)
+    a = dim_of(env_id)
+    obs_dim = 20 + a  # the previous action is the whole action
+    assert envs.single_observation_space == gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+    assert envs.single_action_space == gym.spaces.Box(-1.0, 1.0, (a,), np.float32)
+    assert envs.observation_space.shape == (3, obs_dim)
+    assert envs.action_space.shape == (3, a)
     obs, infos = envs.reset(seed=0)
-    assert obs in envs.observation_space and infos == {}
+    assert obs in envs.observation_space and set(infos) == {"controller", "_controller"}
     obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())
     assert obs.dtype == np.float32 and rewards.dtype == np.float64
     assert terminated.dtype == np.bool_ and truncated.dtype == np.bool_
@@ -147,7 +161,7 @@ def _random_variant(env_id: str) -> dict[str, Any]:
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_seed_same_rollout(env_id: str) -> None:
-    actions = actions_for(60)
+    actions = actions_for(60, dim=dim_of(env_id))
     a = rollout(make(env_id, **_random_variant(env_id)), 7, actions)
     b = rollout(make(env_id, **_random_variant(env_id)), 7, actions)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
@@ -158,7 +172,7 @@ def test_same_seed_same_rollout(env_id: str) -> None:
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_different_seed_different_rollout(env_id: str) -> None:
-    actions = actions_for(20)
+    actions = actions_for(20, dim=dim_of(env_id))
     a = rollout(make(env_id, **_random_variant(env_id)), 1, actions)
     b = rollout(make(env_id, **_random_variant(env_id)), 2, actions)
     assert not np.array_equal(a[0], b[0])
@@ -195,7 +209,7 @@ def test_reset_without_seed_continues_the_stream() -> None:
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_observations_stay_in_the_space(env_id: str) -> None:
     env = make(env_id)
-    observations, _, _ = rollout(env, 0, actions_for(60, seed=1) * 3.0)
+    observations, _, _ = rollout(env, 0, actions_for(60, seed=1, dim=dim_of(env_id)) * 3.0)
     for obs in observations:
         assert obs in env.observation_space
         assert np.isfinite(obs).all()
@@ -209,7 +223,7 @@ def test_vector_env_matches_single_envs(env_id: str) -> None:
     n, seed, steps = 3, 11, 50
     variant = _random_variant(env_id)
     envs = gym.make_vec(env_id, num_envs=n, **SHORT, **variant)
-    actions = actions_for(steps, n)
+    actions = actions_for(steps, n, dim=dim_of(env_id))
     obs, _ = envs.reset(seed=seed)
     vector = [obs]
     rewards, ended = [], []
@@ -453,19 +467,21 @@ def test_make_vec_max_episode_steps() -> None:
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_pickle_round_trip(env_id: str) -> None:
     env = make(env_id, reward={"w_u": 0.5})
-    env.reset(seed=4)
-    env.step(np.ones(2, dtype=np.float32))
+    dim = dim_of(env_id)
+    env.reset(seed=4, options={"controller": {"law.psi": 3.0}})
+    env.step(np.ones(dim, dtype=np.float32))
     clone = pickle.loads(pickle.dumps(env))
     assert isinstance(clone, TrackingEnv)
     assert clone.config == env.config and clone.spec == env.spec
     assert clone.task == env.task
-    # The clone continues the episode where the original is.
-    assert np.array_equal(clone.step(np.zeros(2))[0], env.step(np.zeros(2))[0])
-    actions = actions_for(20)
+    # The clone continues the episode where the original is, with its controller.
+    assert np.array_equal(clone.step(np.zeros(dim))[0], env.step(np.zeros(dim))[0])
+    actions = actions_for(20, dim=dim)
     a, b = rollout(env, 9, actions), rollout(clone, 9, actions)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert clone.controller_params(episode=True)["law.psi"].tolist() == [3.0, 3.0]
     wrapped = pickle.loads(pickle.dumps(gym.make(env_id, **SHORT)))
-    assert wrapped.reset(seed=1)[0].shape == (22,)
+    assert wrapped.reset(seed=1)[0].shape == (20 + dim,)
 
 
 def test_pickle_keeps_np_random() -> None:
@@ -760,7 +776,7 @@ def test_invalid_num_envs() -> None:
 def test_reset_options_are_rejected() -> None:
     env = make("hydroarm/Tracking-v0")
     env.reset(options={})
-    with pytest.raises(ValueError, match="no options"):
+    with pytest.raises(ValueError, match="only the option 'controller'"):
         env.reset(options={"x": 1})
 
 

@@ -178,6 +178,7 @@ PUBLIC = (
     "TrackingVectorEnv",
     "VectorEnvConfigKwargs",
     "check_actions",
+    "controller_entries",
     "config_patch",
     "default_config",
     "default_episode_steps",

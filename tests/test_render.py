@@ -152,7 +152,8 @@ def test_rgb_array_mode(env_id: str) -> None:
     assert isinstance(first, np.ndarray) and first.shape == (256, 256, 3)
     assert first.dtype == np.uint8
     for _ in range(20):
-        _, _, terminated, _, _ = env.step(np.full(2, 0.1, dtype=np.float32))
+        action = np.full(env.action_space.shape or (2,), 0.1, dtype=np.float32)
+        _, _, terminated, _, _ = env.step(action)
         if terminated:  # direct control with a constant action can let the arm fall
             break
     later = env.render()

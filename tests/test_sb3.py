@@ -54,12 +54,14 @@ def test_make_vec_env_is_one_native_batch(env_id: str) -> None:
     assert isinstance(venv, HydroarmVecEnv) and isinstance(venv, VecEnv)
     assert isinstance(venv.env, TrackingVectorEnv) and venv.env.native.num_envs == 3
     assert venv.num_envs == 3
-    assert venv.observation_space == gym.spaces.Box(-np.inf, np.inf, (22,), np.float32)
-    assert venv.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    a = venv.env.native.action_dim  # 2, or 2 per scheduled parameter (+ 2)
+    assert a == {"gains": 8, "gains+residual": 10}.get(gym.spec(env_id).kwargs["control"], 2)
+    assert venv.observation_space == gym.spaces.Box(-np.inf, np.inf, (20 + a,), np.float32)
+    assert venv.action_space == gym.spaces.Box(-1.0, 1.0, (a,), np.float32)
     assert venv.env.metadata["autoreset_mode"] is gym.vector.AutoresetMode.SAME_STEP
     assert venv.get_attr("task")[0] == gym.spec(env_id).kwargs["task"]
     obs = venv.reset()
-    assert obs.shape == (3, 22) and obs.dtype == np.float32
+    assert obs.shape == (3, 20 + a) and obs.dtype == np.float32
     venv.close()
 
 

@@ -147,6 +147,7 @@ def evaluate(
     continuous_disturbance: bool = False,
     current: Mapping[str, Any] | None = None,
     recovery: Mapping[str, Any] | None = None,
+    controller: Mapping[str, Any] | None = None,
     **options: Any,
 ) -> EvaluationResult:
     """Runs the baseline ``config`` closed loop and records every control tick.
@@ -174,6 +175,12 @@ def evaluate(
         recovery: when an impulse of the disturbance counts as recovered from,
             ``{"tolerance": rad, "hold": s}`` (default 2e-3 rad for 0.5 s; see
             docs/model.md §13); missing fields keep their defaults.
+        controller: per-joint values of the baseline's parameters by key
+            (``"law.k1"``, ``"observer.k3"``, ``"limiter.mu"``, ...;
+            docs/model.md §12.1), each a number or a pair (joint 1, joint 2),
+            over those of the options: what an environment's
+            ``reset(options={"controller": ...})`` sets, so that the run
+            steps as an environment with these values does.
         **options: baseline options: ``velocity`` (``"xhat1_dot"`` or
             ``"xhat2"``), ``observer_params``, ``law_params`` (the sliding-mode
             laws'), ``classical_params`` (``{"pd": {"kp", "kd"}, "pid": {"kp",
@@ -206,6 +213,11 @@ def evaluate(
         patch["initial_state"] = [float(v) for v in initial_state]
     if recovery is not None:
         patch["recovery"] = dict(recovery)
+    if controller is not None:
+        patch["controller"] = {
+            str(key): [float(x) for x in np.broadcast_to(np.asarray(v, dtype=np.float64), (2,))]
+            for key, v in controller.items()
+        }
     baseline: dict[str, Any] = dict(options)
     if (p := _params_dict(plant)) is not None:
         patch["plant"] = p

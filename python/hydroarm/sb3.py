@@ -42,6 +42,7 @@ from hydroarm.envs import (
     REWARD_TERMS,
     TrackingVectorEnv,
     check_actions,
+    controller_entries,
     parse_autoreset_mode,
 )
 from hydroarm.envs.render import HumanViewer, tile
@@ -127,11 +128,30 @@ class HydroarmVecEnv(VecEnv):
     # -- stepping ------------------------------------------------------------
 
     def reset(self) -> NDArray[np.float32]:
-        """Resets every environment with the seeds of :meth:`seed` (once)."""
-        if any(self._options):
-            raise ValueError(f"HydroarmVecEnv supports no reset options, got {self._options}")
-        obs, _ = self.env.reset(seed=list(self._seeds))
-        self.reset_infos = [{} for _ in range(self.num_envs)]
+        """Resets every environment with the seeds of :meth:`seed` (once) and
+        the options of :meth:`set_options` (once): ``{"controller": {key:
+        value}}`` per environment sets its controller parameters, as
+        :meth:`TrackingVectorEnv.reset <hydroarm.TrackingVectorEnv.reset>`
+        does (a number or a ``(2,)`` array per key). ``reset_infos[i]["controller"]``
+        gives each environment's parameters for the episode."""
+        entries = []
+        for i, options in enumerate(self._options):
+            options = dict(options or {})
+            controller = options.pop("controller", None)
+            if options:
+                raise ValueError(
+                    f"HydroarmVecEnv supports only the reset option 'controller', got {options}"
+                )
+            if controller is not None:
+                entries += controller_entries(controller, self.num_envs, [i])
+        if entries:
+            self.env.native.set_controllers(entries)
+        obs, info = self.env.reset(seed=list(self._seeds))
+        params = info["controller"]
+        self.reset_infos = [
+            {"controller": {key: v[i].copy() for key, v in params.items()}}
+            for i in range(self.num_envs)
+        ]
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -146,7 +166,7 @@ class HydroarmVecEnv(VecEnv):
         # SB3's per-environment infos straight from the batch's arrays
         # (TrackingVectorEnv.native), not through gymnasium's dict-of-arrays infos.
         native, out = self.env.native, self.env.outputs
-        native.step(check_actions(actions, (self.num_envs, 2)))
+        native.step(check_actions(actions, (self.num_envs, native.action_dim)))
         if self.render_mode == "human":
             self.env.render()
         obs = out.obs.copy()

@@ -1,19 +1,25 @@
 """Gymnasium environments of the underwater arm, registered on ``import hydroarm``.
 
-================================  ========  ========  =================  ===================
-id                                task      control   max_episode_steps  episode
-================================  ========  ========  =================  ===================
-``hydroarm/Tracking-v0``          tracking  direct    1000               10 s, random
-``hydroarm/ResidualTracking-v0``  tracking  residual  1000               10 s, random
-``hydroarm/PaperTracking-v0``     paper     residual  2000               20 s, the paper's
-================================  ========  ========  =================  ===================
+======================================  ========  ==============  =====  =======
+id                                      task      control         steps  episode
+======================================  ========  ==============  =====  =======
+``hydroarm/Tracking-v0``                tracking  direct          1000   10 s
+``hydroarm/ResidualTracking-v0``        tracking  residual        1000   10 s
+``hydroarm/PaperTracking-v0``           paper     residual        2000   20 s
+``hydroarm/GainScheduling-v0``          tracking  gains           1000   10 s
+``hydroarm/ResidualGainScheduling-v0``  tracking  gains+residual  1000   10 s
+======================================  ========  ==============  =====  =======
+
+``steps`` is ``max_episode_steps``.
 
 ``tracking``: random smooth references (quintic splines through random
 way-points) and random disturbances (sines + Ornstein–Uhlenbeck noise +
 impulses), new every episode. ``paper``: ``θd = sin t``, the paper's
 disturbance, the arm at rest at zero. ``residual`` adds the agent's torque to
 the paper's FTESO-GFTSMC controller (``baseline``), so a zero action is that
-controller; ``PaperTracking-v0`` takes ``control="direct"`` too.
+controller; ``PaperTracking-v0`` takes ``control="direct"`` too. ``gains``
+schedules the baseline's own parameters instead (``schedule``: which ones, by
+how much), ``gains+residual`` does both; a zero action is again the baseline.
 
 ``gymnasium.make(id, **kwargs)`` gives a :class:`TrackingEnv`,
 ``gymnasium.make_vec(id, num_envs=N, **kwargs)`` one native
@@ -42,6 +48,7 @@ from hydroarm.envs.common import (
     NativeOutputs,
     RenderState,
     check_actions,
+    controller_entries,
 )
 from hydroarm.envs.config import (
     CONFIG_FIELDS,
@@ -72,6 +79,7 @@ __all__ = [
     "TrackingVectorEnv",
     "VectorEnvConfigKwargs",
     "check_actions",
+    "controller_entries",
     "config_patch",
     "default_config",
     "default_episode_steps",
@@ -85,6 +93,8 @@ _ENVS: dict[str, dict[str, str]] = {
     "hydroarm/Tracking-v0": {"task": "tracking", "control": "direct"},
     "hydroarm/ResidualTracking-v0": {"task": "tracking", "control": "residual"},
     "hydroarm/PaperTracking-v0": {"task": "paper", "control": "residual"},
+    "hydroarm/GainScheduling-v0": {"task": "tracking", "control": "gains"},
+    "hydroarm/ResidualGainScheduling-v0": {"task": "tracking", "control": "gains+residual"},
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_ENVS)

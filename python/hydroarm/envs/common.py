@@ -26,6 +26,7 @@ __all__ = [
     "NativeOutputs",
     "RenderState",
     "check_actions",
+    "controller_entries",
 ]
 
 REWARD_TERMS: tuple[str, ...] = (
@@ -197,6 +198,48 @@ class RenderState:
         return cls.from_row(batch.buffers()["render_state"][index])
 
 
+def controller_entries(
+    values: Any, num_envs: int, indices: Any
+) -> list[tuple[int, list[tuple[str, tuple[float, float]]]]]:
+    """The native ``set_controllers`` entries of ``options["controller"]`` for
+    the environments ``indices``: a mapping of parameter keys (``"law.k1"``,
+    ``"observer.k3"``, ``"limiter.mu"``, ...) to a number (both joints of
+    every environment), a ``(2,)`` array (joint 1, joint 2 of every
+    environment) or a ``(num_envs, 2)`` array (per environment and joint).
+
+    Raises:
+        ConfigError: not a mapping, or a value of another shape (naming
+            ``controller.<key>`` and the shape).
+    """
+    if not isinstance(values, Mapping):
+        raise ConfigError(
+            f"invalid config `controller` = {values!r}: must be a dict of parameter keys "
+            "(e.g. 'law.k1') to values"
+        )
+    per_env: dict[str, NDArray[np.float64]] = {}
+    for key, value in values.items():
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"invalid config `controller.{key}` = {value!r}: not numbers"
+            ) from exc
+        if array.shape == ():
+            array = np.full((num_envs, 2), float(array))
+        elif array.shape == (2,):
+            array = np.broadcast_to(array, (num_envs, 2))
+        elif array.shape != (num_envs, 2):
+            raise ConfigError(
+                f"invalid config `controller.{key}` has shape {array.shape}: must be a number, "
+                f"(2,) (per joint) or ({num_envs}, 2) (per environment and joint)"
+            )
+        per_env[str(key)] = array
+    return [
+        (int(i), [(key, (float(a[i, 0]), float(a[i, 1]))) for key, a in per_env.items()])
+        for i in indices
+    ]
+
+
 def _seed_value(seed: Any, what: str) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"{what} must be an int or None, got {seed!r}")
@@ -246,3 +289,14 @@ class _NativeBatch:
     def episode_steps(self) -> int:
         """Agent steps per episode (the native truncation)."""
         return self._native.episode_steps
+
+    @property
+    def schedule(self) -> tuple[str, ...]:
+        """The parameters the action schedules, in action order (after the
+        residual's two components in ``"gains+residual"``); empty unless
+        ``control`` is ``"gains"`` or ``"gains+residual"``."""
+        return tuple(self._native.schedule)
+
+    def _controller(self, index: int, episode: bool = False) -> dict[str, NDArray[np.float64]]:
+        get = self._native.episode_controller if episode else self._native.controller
+        return {key: np.array(v, dtype=np.float64) for key, v in get(index)}

@@ -48,9 +48,10 @@ class EnvConfigKwargs(TypedDict, total=False):
     frame_skip: int
     n_sub: int
     duration: float
-    control: Literal["direct", "residual"]
+    control: Literal["direct", "residual", "gains", "gains+residual"]
     baseline: str
     residual_scale: float
+    schedule: Mapping[str, Any]
     observer_params: Mapping[str, Any]
     law_params: Mapping[str, Any]
     classical_params: Mapping[str, Any]

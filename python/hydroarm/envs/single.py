@@ -25,6 +25,7 @@ from hydroarm.envs.common import (
     _NativeBatch,
     _seed_value,
     check_actions,
+    controller_entries,
 )
 from hydroarm.envs.config import EnvConfigKwargs, _build_native, _check_task, config_patch
 from hydroarm.envs.render import Geometry, HumanViewer, render_frame
@@ -70,6 +71,19 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``φ = limiter.phi_max = 50`` N·m.
     * ``control="residual"``: ``τw = τw_baseline + a · residual_scale``
       (``residual_scale = 5`` N·m); ``a = 0`` is the paper's controller.
+    * ``control="gains"``: ``Box(-1, 1, (2 K,), float32)``, two values (joint 1,
+      joint 2) per scheduled parameter of ``schedule``, in its order
+      (``env.schedule`` lists them): for the step, each scheduled parameter
+      ``p_j`` of the baseline becomes ``p_j · exp(a · ln R)``, a factor in
+      ``[1/R, R]`` (``schedule["range"]``, 4); ``observer.bandwidth`` ``ω``
+      scales the observer's ``(k1, k2, k3)`` by ``(ω, ω², ω³)``. ``a = 0`` is
+      the unscheduled baseline, bit for bit. The default schedule is
+      ``observer: ["bandwidth"]`` and ``law: ["k1", "psi", "varpi"]`` for the
+      sliding-mode laws (``k2`` in place of ``k1`` for FTSMC, ``["kp",
+      "kd"]`` / ``["kp", "ki", "kd"]`` for PD and CTC / PID), an 8-value
+      action (docs/model.md §12.2).
+    * ``control="gains+residual"``: ``(2 + 2 K,)``, the residual torque
+      (as in ``residual``) first, then the scheduled factors.
 
     The limiter then applies the smooth start and the bound,
     ``τ = clamp(τw (1 − exp(−μ t)), −φ, φ)``. Actions outside ``[-1, 1]`` are
@@ -102,9 +116,18 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     | 20, 21 | `previous_action` | the last (clipped) action, 0 after reset | none |
     | 22, 23 | `true_theta` | `θ` (rad), privileged only | `/ angle_scale` (1 rad) |
     | 24, 25 | `true_theta_dot` | `θ̇` (rad/s), privileged only | `/ velocity_scale` (2 rad/s) |
+    | last 2 | `mean_tracking_error` | `θd − y`, mean over the step's ticks | `/ error_scale` |
+
+    ``mean_tracking_error`` is there with ``observation={"mean_error": True}``.
+
+    In the ``gains`` modes ``previous_action`` is the whole last action,
+    ``2 K`` values (``2 + 2 K`` with the residual): the scheduled factors in
+    use, as ``a = ln(factor) / ln R``, after the residual; the indices after
+    it shift by as much.
 
     Values are clamped to ``±1e30`` so that they are always finite.
-    ``hydroarm._native.observation_features(privileged)`` lists the names.
+    ``hydroarm._native.observation_features(privileged, channels, mean_error)``
+    lists the names (``channels``: the action's length / 2).
 
     ## Rewards
 
@@ -282,7 +305,8 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         self.observation_space = spaces.Box(
             -np.inf, np.inf, shape=(native.obs_dim,), dtype=np.float32
         )
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(native.action_dim,), dtype=np.float32)
+        self._action_shape = (native.action_dim,)
 
     # -- the batch (see _NativeBatch) ------------------------------------------
 
@@ -317,10 +341,27 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
 
         Args:
             seed: seeds ``np_random`` and the episode's native random stream.
-            options: no options are supported; a non-empty dict raises ``ValueError``.
+            options: ``{"controller": {key: value}}`` sets controller
+                parameters (``"law.k1"``, ``"observer.k3"``, ``"limiter.mu"``,
+                ...; :meth:`controller_params` lists the keys) to a number or
+                a ``(2,)`` array (joint 1, joint 2) for this and later
+                episodes; randomised ones (``randomize["controller"]``) are
+                still drawn over them. A bad key or value raises
+                ``ConfigError`` and changes nothing; any other option raises
+                ``ValueError``.
+
+        Returns:
+            The first observation and ``info["controller"]``, the controller
+            parameters of the episode by key (``(2,)`` arrays).
         """
+        options = dict(options or {})
+        controller = options.pop("controller", None)
         if options:
-            raise ValueError(f"TrackingEnv.reset supports no options, got {sorted(options)}")
+            raise ValueError(
+                f"TrackingEnv.reset supports only the option 'controller', got {sorted(options)}"
+            )
+        if controller is not None:
+            self._native.set_controllers(controller_entries(controller, 1, [0]))
         super().reset(seed=seed)
         if seed is not None:
             native_seed: int | None = _seed_value(seed, "seed")
@@ -332,14 +373,14 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         self._native_seeded = True
         if self.render_mode == "human":
             self.render()
-        return self._outputs.obs[0].copy(), {}
+        return self._outputs.obs[0].copy(), {"controller": self._controller(0)}
 
     def step(
         self, action: NDArray[Any]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Advances ``frame_skip`` control ticks with ``action`` held."""
         native, out = self._native, self._outputs
-        native.step(check_actions(action, (2,)).reshape(1, 2))
+        native.step(check_actions(action, self._action_shape).reshape(1, -1))
         terminated = bool(out.terminated[0])
         truncated = bool(out.truncated[0])
         tracking, torque, rate, power = out.reward_terms[0].tolist()
@@ -381,6 +422,13 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
     def episode_metrics(self) -> dict[str, list[float]]:
         """The metrics of the last finished episode (as ``info["episode_metrics"]``)."""
         return _metrics(self._native.episode_metrics(0))
+
+    def controller_params(self, episode: bool = False) -> dict[str, NDArray[np.float64]]:
+        """The controller parameters in use by key (``(2,)`` arrays, joint 1
+        and joint 2), for every parameter the baseline uses: the episode's,
+        scaled by the last action's factors in the ``gains`` modes; with
+        ``episode=True``, the episode's before scheduling."""
+        return self._controller(0, episode)
 
     # -- pickling ------------------------------------------------------------
 

@@ -28,6 +28,7 @@ from hydroarm.envs.common import (
     _NativeBatch,
     _seed_value,
     check_actions,
+    controller_entries,
 )
 from hydroarm.envs.config import (
     VectorEnvConfigKwargs,
@@ -175,7 +176,10 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         self.single_observation_space = spaces.Box(
             -np.inf, np.inf, shape=(native.obs_dim,), dtype=np.float32
         )
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.single_action_space = spaces.Box(
+            -1.0, 1.0, shape=(native.action_dim,), dtype=np.float32
+        )
+        self._action_shape = (self.num_envs, native.action_dim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._seeded = np.zeros(self.num_envs, dtype=bool)
@@ -216,6 +220,14 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         """The metrics of environment ``index``'s last finished episode."""
         return _metrics(self._native.episode_metrics(index))
 
+    def controller_params(self, episode: bool = False) -> dict[str, NDArray[np.float64]]:
+        """Every environment's controller parameters in use by key
+        (``(num_envs, 2)`` arrays), for every parameter the baseline uses:
+        the episodes', scaled by the last actions' factors in the ``gains``
+        modes; with ``episode=True``, the episodes' before scheduling."""
+        rows = [self._controller(i, episode) for i in range(self.num_envs)]
+        return {key: np.stack([r[key] for r in rows]) for key in rows[0]}
+
     # -- gymnasium API -------------------------------------------------------
 
     def reset(
@@ -230,11 +242,23 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             seed: ``None``, an int ``s`` (environment ``i`` gets ``s + i``) or a
                 list of ``num_envs`` ints or ``None``.
             options: ``{"reset_mask": mask}`` with a boolean array of shape
-                ``(num_envs,)`` resets only the selected environments; no other
-                option is supported.
+                ``(num_envs,)`` resets only the selected environments;
+                ``{"controller": {key: value}}`` sets the controller parameters
+                (``"law.k1"``, ``"observer.k3"``, ...) of the environments
+                reset, for this and later episodes, to a number, a ``(2,)``
+                array (joint 1, joint 2) or a ``(num_envs, 2)`` array (per
+                environment; rows of environments not reset are ignored).
+                A bad key, value or shape raises ``ConfigError`` and changes
+                nothing; no other option is supported.
+
+        Returns:
+            The observations and ``infos["controller"]``: the episodes'
+            controller parameters by key, ``(num_envs, 2)`` arrays, with
+            ``infos["_controller"]`` the environments reset.
         """
         n = self.num_envs
         options = dict(options or {})
+        controller = options.pop("controller", None)
         mask = np.ones(n, dtype=bool)
         if "reset_mask" in options:
             mask = options.pop("reset_mask")
@@ -248,6 +272,8 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
                 raise ValueError("options['reset_mask'] must select at least one environment")
         if options:
             raise ValueError(f"unsupported reset options {sorted(options)}")
+        if controller is not None:
+            self._native.set_controllers(controller_entries(controller, n, np.flatnonzero(mask)))
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
@@ -275,7 +301,10 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         self._autoreset &= ~mask
         if self.render_mode == "human":
             self.render()
-        return self._outputs.obs.copy(), {}
+        return self._outputs.obs.copy(), {
+            "controller": self.controller_params(episode=True),
+            "_controller": mask.copy(),
+        }
 
     def step(
         self, actions: NDArray[Any]
@@ -288,7 +317,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     ]:
         """Steps every environment; see the class docstring for autoreset and infos."""
         native, out = self._native, self._outputs
-        native.step(check_actions(actions, (self.num_envs, 2)))
+        native.step(check_actions(actions, self._action_shape))
         terminated = out.terminated.copy()
         truncated = out.truncated.copy()
         ended = terminated | truncated
