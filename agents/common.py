@@ -51,6 +51,8 @@ CONFIG_TASKS: dict[str, str] = {
     "hydroarm/Tracking-v0": "tracking",
     "hydroarm/ResidualTracking-v0": "residual_tracking",
     "hydroarm/PaperTracking-v0": "paper_tracking",
+    "hydroarm/GainScheduling-v0": "gains_tracking",
+    "hydroarm/ResidualGainScheduling-v0": "gains_residual_tracking",
 }
 
 # The metrics the tables report, per joint.
@@ -224,7 +226,7 @@ class Policy(Protocol):
 
 
 class BatchPolicy(Protocol):
-    """Maps a batch of observations ``(n, obs_dim)`` to actions ``(n, 2)``."""
+    """Maps a batch of observations ``(n, obs_dim)`` to actions ``(n, action_dim)``."""
 
     batched: bool
 
@@ -236,10 +238,13 @@ def zero_policy(obs: NDArray[np.float32]) -> NDArray[np.float64]:
     return np.zeros(2)
 
 
-def _actions(policy: Callable[[NDArray[np.float32]], Any], obs: NDArray[np.float32]) -> Any:
+def _actions(
+    policy: Callable[[NDArray[np.float32]], Any], obs: NDArray[np.float32], dim: int = 2
+) -> Any:
+    """``policy``'s actions ``(n, dim)`` for the observations ``obs``."""
     if getattr(policy, "batched", False):
-        return np.asarray(policy(obs), dtype=np.float64).reshape(len(obs), 2)
-    return np.stack([np.asarray(policy(o), dtype=np.float64).reshape(2) for o in obs])
+        return np.asarray(policy(obs), dtype=np.float64).reshape(len(obs), dim)
+    return np.stack([np.asarray(policy(o), dtype=np.float64).reshape(dim) for o in obs])
 
 
 @dataclass
@@ -287,7 +292,7 @@ def run_episodes(
         samples = [0 for _ in chunk]
         limit = env.episode_steps
         while not done.all():
-            a = _actions(policy, outputs.obs.copy())
+            a = _actions(policy, outputs.obs.copy(), env.action_dim)
             env.step(a)
             steps[~done] += 1
             if tr is not None and not done[tr]:

@@ -656,7 +656,7 @@ def evaluate_all(
                 None,
                 *baselines,
             )
-            if run.control == "residual" and changed and key not in zero_done:
+            if run.control != "direct" and changed and key not in zero_done:
                 zero_done.add(key)
                 labelled.append(
                     (f"zero residual ({run.label})", rows_of(zero_policy, "residual", kw))
