@@ -228,17 +228,20 @@ impl Baseline {
                 _ => observer == ObserverKind::Fteso,
             },
             Section::Limiter => self.config.limited,
-            Section::Law => match (law, p) {
-                (LawKind::Gftsmc | LawKind::Smc, Param::K1) => true,
-                (LawKind::Gftsmc | LawKind::Ftsmc, Param::K2) => true,
-                (
-                    LawKind::Gftsmc | LawKind::Smc | LawKind::Ftsmc,
-                    Param::Epsilon | Param::Psi | Param::Varpi,
-                ) => true,
-                (LawKind::Pd | LawKind::Pid | LawKind::Ctc, Param::Kp | Param::Kd) => true,
-                (LawKind::Pid, Param::Ki | Param::IntegralLimit) => true,
-                _ => false,
-            },
+            Section::Law => matches!(
+                (law, p),
+                (LawKind::Gftsmc | LawKind::Smc, Param::K1)
+                    | (LawKind::Gftsmc | LawKind::Ftsmc, Param::K2)
+                    | (
+                        LawKind::Gftsmc | LawKind::Smc | LawKind::Ftsmc,
+                        Param::Epsilon | Param::Psi | Param::Varpi,
+                    )
+                    | (
+                        LawKind::Pd | LawKind::Pid | LawKind::Ctc,
+                        Param::Kp | Param::Kd
+                    )
+                    | (LawKind::Pid, Param::Ki | Param::IntegralLimit)
+            ),
         }
     }
 

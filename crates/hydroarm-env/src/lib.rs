@@ -29,7 +29,7 @@ pub use error::{EnvError, Result};
 pub use evaluate::{evaluate, EvaluateConfig, Evaluation, Traces, TRACE_NAMES};
 pub use metrics::{Metrics, MetricsAccumulator, MetricsLanes, Sample, SampleLanes};
 pub use recovery::{RecoveryConfig, RecoveryRule, RECOVERY_CAPACITY};
-pub use schedule::{ControllerRanges, Knob, Schedule, ScheduleConfig};
+pub use schedule::{ControllerRanges, Knob, NamedValues, Schedule, ScheduleConfig};
 pub use vec_env::{
     Buffers, Divergence, EnvSnapshot, Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES,
     PRIVILEGED_FEATURES, RENDER_WIDTH, REWARD_TERMS, THREAD_CAP_VARIABLES,

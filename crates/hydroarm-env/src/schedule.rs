@@ -274,6 +274,9 @@ impl Schedule {
     }
 }
 
+/// Parameter values by key (`law.k1` → joint 1, joint 2).
+pub type NamedValues = Vec<(String, [f64; 2])>;
+
 /// `base` with the named parameters (`law.k1` → joint 1, joint 2) set: every
 /// key must be a parameter `baseline` uses and every value in its domain;
 /// errors name `<field>.<key>`.
@@ -345,7 +348,7 @@ impl ControllerRanges {
                     ),
                 ));
             }
-            if !(r[0] <= r[1]) {
+            if r[0] > r[1] {
                 return Err(invalid(
                     &field,
                     format!("{r:?}"),

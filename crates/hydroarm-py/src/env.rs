@@ -15,7 +15,7 @@ use std::time::Instant;
 use hydroarm_control::{list_baselines, BaselineConfig};
 use hydroarm_env::{
     evaluate as run_evaluate, Control, EnvConfig, EnvSnapshot, EvaluateConfig, Evaluation, Metrics,
-    Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
+    NamedValues, Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
 };
 use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -400,7 +400,7 @@ impl PyVecEnv {
     /// The controller parameters environment `index` runs with now (the
     /// episode's, scaled by the last action's factors in the gains modes):
     /// `{key: (joint 1, joint 2)}` for every parameter the baseline uses.
-    fn controller(slf: &Bound<'_, Self>, index: usize) -> PyResult<Vec<(String, [f64; 2])>> {
+    fn controller(slf: &Bound<'_, Self>, index: usize) -> PyResult<NamedValues> {
         let this = read(slf)?;
         this.check_index(index)?;
         Ok(this.env.named_values(&this.env.controller(index)))
@@ -408,10 +408,7 @@ impl PyVecEnv {
 
     /// Environment `index`'s controller parameters for its episode, before
     /// any scheduling.
-    fn episode_controller(
-        slf: &Bound<'_, Self>,
-        index: usize,
-    ) -> PyResult<Vec<(String, [f64; 2])>> {
+    fn episode_controller(slf: &Bound<'_, Self>, index: usize) -> PyResult<NamedValues> {
         let this = read(slf)?;
         this.check_index(index)?;
         Ok(this.env.named_values(&this.env.episode_controller(index)))
@@ -420,10 +417,7 @@ impl PyVecEnv {
     /// Sets named controller parameters of environments (from their next
     /// reset on): `entries` is `[(index, [(key, (joint 1, joint 2)), ...]), ...]`.
     /// A bad index, key or value raises and changes nothing.
-    fn set_controllers(
-        slf: &Bound<'_, Self>,
-        entries: Vec<(usize, Vec<(String, [f64; 2])>)>,
-    ) -> PyResult<()> {
+    fn set_controllers(slf: &Bound<'_, Self>, entries: Vec<(usize, NamedValues)>) -> PyResult<()> {
         write(slf)?
             .env
             .set_controllers(&entries)

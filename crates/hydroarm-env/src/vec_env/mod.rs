@@ -48,7 +48,7 @@ use crate::config::{Autoreset, EnvConfig, InstructionSet};
 use crate::error::{EnvError, Result};
 use crate::metrics::Metrics;
 use crate::recovery::RecoveryRule;
-use crate::schedule::{ControllerRanges, Schedule};
+use crate::schedule::{ControllerRanges, NamedValues, Schedule};
 use crate::tick::{LoopSettings, BLOCK};
 use batch::{run_split, Batch, Init, Parts, Slots};
 use block::{step_block, NARROW_MAX};
@@ -273,7 +273,7 @@ impl VecEnv {
 
     /// `gains`' values of the parameters the baseline uses, by key
     /// (`law.k1`, …), in [`Param`](hydroarm_control::Param) order.
-    pub fn named_values(&self, gains: &Gains) -> Vec<(String, [f64; 2])> {
+    pub fn named_values(&self, gains: &Gains) -> NamedValues {
         hydroarm_control::Param::ALL
             .into_iter()
             .filter(|&p| self.shared.baseline.uses(p))
@@ -292,7 +292,7 @@ impl VecEnv {
 
     /// [`VecEnv::set_controller_values`] for several environments at once:
     /// every entry is checked before any is set, so an error changes nothing.
-    pub fn set_controllers(&mut self, entries: &[(usize, Vec<(String, [f64; 2])>)]) -> Result<()> {
+    pub fn set_controllers(&mut self, entries: &[(usize, NamedValues)]) -> Result<()> {
         let mut resolved = Vec::with_capacity(entries.len());
         for (i, values) in entries {
             resolved.push((*i, self.resolve_controller(*i, values)?));
