@@ -64,16 +64,21 @@ impl Knob {
         }
     }
 
-    /// The parameters it scales, with the power of the factor each takes.
-    fn scales(self) -> Vec<(Param, i32)> {
-        match self {
-            Knob::Param(p) => vec![(p, 1)],
-            Knob::Bandwidth => vec![
-                (Param::ObserverK1, 1),
-                (Param::ObserverK2, 2),
-                (Param::ObserverK3, 3),
-            ],
-        }
+    /// The parameters it scales, with the power of the factor each takes
+    /// (no allocation: it runs at every agent step).
+    fn scales(self) -> impl Iterator<Item = (Param, i32)> {
+        let (all, n) = match self {
+            Knob::Param(p) => ([(p, 1), (p, 1), (p, 1)], 1),
+            Knob::Bandwidth => (
+                [
+                    (Param::ObserverK1, 1),
+                    (Param::ObserverK2, 2),
+                    (Param::ObserverK3, 3),
+                ],
+                3,
+            ),
+        };
+        all.into_iter().take(n)
     }
 }
 
@@ -164,7 +169,7 @@ impl Schedule {
                     })?;
                     Knob::Param(p)
                 };
-                let unused = knob.scales().into_iter().all(|(p, _)| !baseline.uses(p));
+                let unused = knob.scales().all(|(p, _)| !baseline.uses(p));
                 if unused {
                     return Err(invalid(
                         &field,

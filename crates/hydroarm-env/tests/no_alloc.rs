@@ -41,7 +41,12 @@ fn allocations() -> usize {
 
 #[test]
 fn stepping_within_an_episode_allocates_nothing() {
-    for control in [Control::Direct, Control::Residual] {
+    for control in [
+        Control::Direct,
+        Control::Residual,
+        Control::Gains,
+        Control::GainsResidual,
+    ] {
         // Random references and the full disturbance sum, with sensor noise.
         let config = EnvConfig {
             control,
@@ -51,7 +56,9 @@ fn stepping_within_an_episode_allocates_nothing() {
         let mut env = VecEnv::new(config, 3).unwrap();
         let mut buf = Buffers::for_env(&env);
         env.reset(Some(0), None, None, buf.outputs()).unwrap();
-        let actions = vec![0.0; 6];
+        // The gains modes scale their parameters by a factor other than 1.
+        let a = if control.schedules() { 0.3 } else { 0.0 };
+        let actions = vec![a; 3 * env.action_dim()];
         let before = allocations();
         for _ in 0..10 {
             env.step(&actions, buf.outputs()).unwrap();
