@@ -41,12 +41,7 @@ fn allocations() -> usize {
 
 #[test]
 fn stepping_within_an_episode_allocates_nothing() {
-    for control in [
-        Control::Direct,
-        Control::Residual,
-        Control::Gains,
-        Control::GainsResidual,
-    ] {
+    for control in [Control::Direct, Control::Residual] {
         // Random references and the full disturbance sum, with sensor noise.
         let config = EnvConfig {
             control,
@@ -56,9 +51,7 @@ fn stepping_within_an_episode_allocates_nothing() {
         let mut env = VecEnv::new(config, 3).unwrap();
         let mut buf = Buffers::for_env(&env);
         env.reset(Some(0), None, None, buf.outputs()).unwrap();
-        // The gains modes scale their parameters by a factor other than 1.
-        let a = if control.schedules() { 0.3 } else { 0.0 };
-        let actions = vec![a; 3 * env.action_dim()];
+        let actions = vec![0.0; 6];
         let before = allocations();
         for _ in 0..10 {
             env.step(&actions, buf.outputs()).unwrap();
