@@ -205,15 +205,17 @@ def test_bench_quick_prints_every_cell(tmp_path: Path, capsys: pytest.CaptureFix
     path = tmp_path / "bench.json"
     assert main(["bench", "--quick", "--seconds", "0.05", "--json", str(path)]) == 0
     out = capsys.readouterr().out
+    data = json.loads(path.read_text(encoding="utf-8"))
     rows = [line.split() for line in out.splitlines() if line.startswith("hydroarm VecEnv")]
-    assert [(int(r[2]), r[3], int(r[4]), int(r[5])) for r in rows] == grid(quick=True)
+    # With envpool installed, hydroarm's N = 256 cell it is compared with comes last.
+    compared = [(256, "direct", 1, 1)] if data["machine"]["envpool"] else []
+    assert [(int(r[2]), r[3], int(r[4]), int(r[5])) for r in rows] == grid(quick=True) + compared
     assert sum(line.startswith("Acrobot-v1 ") for line in out.splitlines()) == 2
     surfaces = [line for line in out.splitlines() if line.startswith("hydroarm gymnasium.make")]
     assert len(surfaces) == 2
     assert "gymnasium.make(...).unwrapped µs/step / native N=1 fs=1 µs/step" in out
     assert "Ratios (measured in this run):" in out
     assert "Targets:" in out
-    data = json.loads(path.read_text(encoding="utf-8"))
     # Acrobot single and vector, the two Gymnasium surfaces; with envpool, its
     # cell and hydroarm's N = 256 cell it is compared with.
     peers = 2 if data["machine"]["envpool"] else 0

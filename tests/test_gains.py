@@ -146,7 +146,7 @@ def test_bad_schedules_are_refused_naming_the_field() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"shape \(8,\)"):
         env.step(np.zeros(2, np.float32))
-    with pytest.raises(ValueError, match=r"actions\[0, 3\] = nan"):
+    with pytest.raises(ValueError, match=r"actions\[3\] = nan"):
         env.step(np.array([0, 0, 0, np.nan, 0, 0, 0, 0], np.float32))
 
 

@@ -25,9 +25,13 @@ __all__ = [
     "baseline_config",
     "default_env_config",
     "observation_features",
+    "REWARD_TERM_NAMES",
+    "DIVERGENCE_NAMES",
 ]
 
 __version__: str
+REWARD_TERM_NAMES: list[str]
+DIVERGENCE_NAMES: list[str]
 
 _AddedMass = Literal["paper", "lagrangian", "none"]
 # A uniform current: {"velocity": [ux, uy], "acceleration": [ax, ay]} (m/s,
@@ -186,6 +190,20 @@ class VecEnv:
         mask: list[bool] | None = None,
     ) -> None: ...
     def step(self, actions: ArrayLike) -> None: ...
+    def step_single(
+        self, action: ArrayLike
+    ) -> tuple[NDArray[np.float32], float, bool, bool, tuple[float, float, float, float], int]: ...
+    def step_vector(
+        self, actions: ArrayLike
+    ) -> tuple[
+        NDArray[np.float32],
+        NDArray[np.float64],
+        NDArray[np.bool_],
+        NDArray[np.bool_],
+        dict[str, Any],
+        NDArray[np.bool_],
+        bool,
+    ]: ...
     def episode_metrics(self, index: int) -> dict[str, Any]: ...
     def plant_params(self, index: int) -> str: ...
     def state(self, index: int) -> tuple[float, float, float, float]: ...

@@ -50,10 +50,17 @@ QUICK_NUM_ENVS: tuple[int, ...] = (1, 16)
 QUICK_ACROBOT_NUM_ENVS: tuple[int, ...] = (16,)
 
 TARGETS: dict[str, str] = {
-    "overhead": "step overhead at N = 1, frame_skip = 1: <= 5 µs per call",
+    "overhead": "native step at N = 1, frame_skip = 1: <= 1.5 µs per call",
+    "make": "gymnasium.make(...).unwrapped step at frame_skip = 1: <= 3 µs per call",
+    "make_vec": "gymnasium.make_vec(..., num_envs=1) step at frame_skip = 1: <= 3 µs per call",
     "throughput": "N = 1024 at the defaults (frame_skip = 100): >= 80,000 agent steps/s",
     "vs_acrobot": "N = 256, frame_skip = 1: >= 10x Acrobot SyncVectorEnv(256) steps/s",
+    "vs_envpool": "N = 256, frame_skip = 1: >= 10x envpool Acrobot-v1(256), one thread each",
 }
+OVERHEAD_US = 1.5
+"""The native per-call target (µs) at N = 1, ``frame_skip = 1``."""
+SURFACE_US = 3.0
+"""The per-call target (µs) of each Gymnasium surface at N = 1, ``frame_skip = 1``."""
 
 
 @dataclass(frozen=True)
@@ -256,14 +263,15 @@ def _bench_envpool(num_envs: int, budget: float) -> BenchCell:
     import envpool
 
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # its Box precision warning
+        # Its Box precision warning, at make and again whenever it builds its spaces.
+        warnings.simplefilter("ignore")
         env = envpool.make_gymnasium(
             "Acrobot-v1", num_envs=num_envs, batch_size=num_envs, num_threads=1, seed=0
         )
-    env.reset()
-    actions = np.random.default_rng(0).integers(0, 3, size=num_envs)
-    calls, seconds = measure(lambda: env.step(actions), budget)
-    env.close()
+        env.reset()
+        actions = np.random.default_rng(0).integers(0, 3, size=num_envs)
+        calls, seconds = measure(lambda: env.step(actions), budget)
+        env.close()
     return BenchCell("envpool", num_envs, "acrobot", 1, 1, calls, seconds)
 
 
@@ -401,11 +409,16 @@ def target_checks(result: BenchResult) -> list[tuple[str, str, bool | None]]:
     """Each target's text, the measured figure and whether it is met (``None``:
     not measured in this run)."""
     checks: list[tuple[str, str, bool | None]] = []
-    cell = result.find("hydroarm", 1, "direct", 1, 1)
-    if cell is None:
-        checks.append((TARGETS["overhead"], "not measured", None))
-    else:
-        checks.append((TARGETS["overhead"], f"{cell.us_per_call:.2f} µs", cell.us_per_call <= 5.0))
+    for target, found, bound in (
+        ("overhead", result.find("hydroarm", 1, "direct", 1, 1), OVERHEAD_US),
+        ("make", result.find("gymnasium-make", 1, "residual"), SURFACE_US),
+        ("make_vec", result.find("gymnasium-make-vec", 1, "residual"), SURFACE_US),
+    ):
+        if found is None:
+            checks.append((TARGETS[target], "not measured", None))
+        else:
+            us = found.us_per_call
+            checks.append((TARGETS[target], f"{us:.2f} µs", us <= bound))
     best = [
         c
         for c in (result.find("hydroarm", 1024, "direct", 100, t) for t in (1, 2))
@@ -428,6 +441,13 @@ def target_checks(result: BenchResult) -> list[tuple[str, str, bool | None]]:
     else:
         ratio = ours.agent_steps_per_s / acro.agent_steps_per_s
         checks.append((TARGETS["vs_acrobot"], f"{ratio:.1f}x", ratio >= 10.0))
+    peer = result.find("envpool", ENVPOOL_NUM_ENVS, "acrobot")
+    ours = result.find("hydroarm", ENVPOOL_NUM_ENVS, "direct", 1, 1)
+    if ours is None or peer is None:
+        checks.append((TARGETS["vs_envpool"], "not measured (envpool not installed)", None))
+    else:
+        ratio = ours.agent_steps_per_s / peer.agent_steps_per_s
+        checks.append((TARGETS["vs_envpool"], f"{ratio:.1f}x", ratio >= 10.0))
     return checks
 
 

@@ -6,21 +6,28 @@
 //! unknown fields rejected; `serde_path_to_error` gives the dotted path of
 //! the field that failed (`reward.w_uu`), so every error names its field.
 //!
-//! The native `VecEnv` owns numpy output arrays allocated once; `step` reads
-//! the action array without copying when it is C-contiguous float64, releases
-//! the GIL, and writes into those arrays, which Python sees as they are.
+//! The native `VecEnv` owns numpy output arrays allocated once; `step` copies
+//! the actions into its own buffer (float32 widened exactly), releases the
+//! GIL, and writes into those arrays, which Python sees as they are.
+//! `step_single` and `step_vector`, behind `TrackingEnv.step` and
+//! `TrackingVectorEnv.step`, also return the step's outcome as new objects
+//! (and the vector infos with their masks), so that the Gymnasium layers do
+//! no numpy work of their own per call.
 
 use std::time::Instant;
 
 use hydroarm_control::{list_baselines, BaselineConfig};
 use hydroarm_env::{
-    evaluate as run_evaluate, Control, EnvConfig, EnvSnapshot, EvaluateConfig, Evaluation, Metrics,
-    NamedValues, Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES, PRIVILEGED_FEATURES,
+    evaluate as run_evaluate, Control, Divergence, EnvConfig, EnvSnapshot, EvaluateConfig,
+    Evaluation, Metrics, NamedValues, Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES,
+    PRIVILEGED_FEATURES, REWARD_TERMS,
 };
-use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyFixedUnicode, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict};
+use pyo3::types::{PyBytes, PyDict, PyString};
 use serde_json::Value;
 
 use crate::convert::{as_f64_array, check_finite, check_shape};
@@ -215,6 +222,10 @@ macro_rules! py_vec_env {
         struct PyVecEnv {
             env: VecEnv,
             config: String,
+            /// The actions of the step being taken, read from the caller's array.
+            actions: Vec<f64>,
+            /// The keys of `step_vector`'s infos, made once.
+            info_keys: InfoKeys,
             $($(#[$doc])* $name: Py<PyArrayDyn<$ty>>,)*
         }
 
@@ -225,6 +236,8 @@ macro_rules! py_vec_env {
                 let shape = |width: usize, matrix: bool| if matrix { vec![n, width] } else { vec![n] };
                 Self {
                     $($name: PyArrayDyn::<$ty>::zeros(py, shape(($width)(d), $matrix), false).unbind(),)*
+                    actions: Vec::with_capacity(n * env.action_dim()),
+                    info_keys: InfoKeys::new(py),
                     env,
                     config,
                 }
@@ -237,23 +250,145 @@ macro_rules! py_vec_env {
                 Ok(dict)
             }
 
-            /// Runs `f` with every output array borrowed mutably, the GIL released.
+            /// Runs `f` with every output array as a mutable slice and `self.actions`,
+            /// the GIL released.
+            ///
+            /// The arrays are not borrowed through numpy's borrow tracking, which
+            /// costs more than a small step (nine acquisitions and releases): they
+            /// are this object's own, created by it and handed to no other Rust
+            /// code, the caller's actions were copied out before, and the
+            /// exclusive borrow of `self` keeps every other method of this object
+            /// out until `f` returns. Python code reading them from another thread
+            /// meanwhile sees a step half written, as for any array rewritten in place.
             fn with_outputs<R: Send>(
                 &mut self,
                 py: Python<'_>,
-                f: impl FnOnce(&mut VecEnv, Outputs<'_>) -> R + Send,
-            ) -> R {
-                $(let mut $name = self.$name.bind(py).readwrite();)*
-                let contiguous = "output buffers are C-contiguous";
-                let out = Outputs { $($name: $name.as_slice_mut().expect(contiguous),)* };
-                let env = &mut self.env;
-                py.detach(move || f(env, out))
+                f: impl FnOnce(&mut VecEnv, &[f64], Outputs<'_>) -> R + Send,
+            ) -> PyResult<R> {
+                $(let $name = self.$name.bind(py);)*
+                // SAFETY: as above, nothing else reads or writes these arrays'
+                // memory through Rust while the slices live.
+                let out = unsafe {
+                    Outputs { $($name: $name.as_slice_mut().map_err(|e| buffer_error(stringify!($name), e))?,)* }
+                };
+                let (env, actions) = (&mut self.env, &self.actions[..]);
+                Ok(py.detach(move || f(env, actions, out)))
             }
         }
     };
 }
 
 hydroarm_env::output_buffers!(py_vec_env);
+
+/// Appends the elements of `array`, which must have `shape`, to `out` in C
+/// order, each through `widen`.
+fn copy_actions<T: numpy::Element + Copy>(
+    out: &mut Vec<f64>,
+    array: &Bound<'_, PyArrayDyn<T>>,
+    shape: &[usize],
+    widen: fn(T) -> f64,
+) -> PyResult<()> {
+    let array = array
+        .try_readonly()
+        .map_err(|e| action_error(PyValueError::new_err(format!("actions: {e}"))))?;
+    check_shape("actions", array.shape(), shape).map_err(action_error)?;
+    out.extend(array.as_array().iter().map(|&x| widen(x)));
+    Ok(())
+}
+
+/// What `step_single` returns.
+type SingleStep<'py> = (
+    Bound<'py, PyArray1<f32>>,
+    f64,
+    bool,
+    bool,
+    (f64, f64, f64, f64),
+    u8,
+);
+
+/// What `step_vector` returns.
+type VectorStep<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyDict>,
+    Bound<'py, PyArray1<bool>>,
+    bool,
+);
+
+/// The info keys of the unweighted reward terms, in the order of the
+/// `reward_terms` buffer.
+const REWARD_TERM_NAMES: [&str; REWARD_TERMS] = [
+    "tracking_error",
+    "torque_penalty",
+    "action_rate_penalty",
+    "power",
+];
+
+/// The keys of the vector infos, as Python strings made once per batch.
+struct InfoKeys {
+    terms: [Py<PyString>; REWARD_TERMS],
+    term_masks: [Py<PyString>; REWARD_TERMS],
+    diverged: Py<PyString>,
+    diverged_mask: Py<PyString>,
+}
+
+impl InfoKeys {
+    fn new(py: Python<'_>) -> Self {
+        let key = |name: &str| PyString::intern(py, name).unbind();
+        Self {
+            terms: REWARD_TERM_NAMES.map(key),
+            term_masks: REWARD_TERM_NAMES.map(|name| key(&format!("_{name}"))),
+            diverged: key("diverged"),
+            diverged_mask: key("_diverged"),
+        }
+    }
+}
+
+/// `info["diverged"]` by [`Divergence`] code.
+const DIVERGENCE_NAMES: [&str; 3] = ["", "max_error", "non_finite"];
+
+const _: () = assert!(DIVERGENCE_NAMES.len() == Divergence::NonFinite as usize + 1);
+
+/// The longest of [`DIVERGENCE_NAMES`]: a numpy `<U10` string.
+const DIVERGENCE_NAME_LEN: usize = 10;
+
+/// One entry of the `diverged` info array.
+type DivergenceName = PyFixedUnicode<DIVERGENCE_NAME_LEN>;
+
+/// The `<U10` entry of a divergence code.
+fn divergence_name(code: u8) -> DivergenceName {
+    let mut out = [0; DIVERGENCE_NAME_LEN];
+    let name = DIVERGENCE_NAMES
+        .get(usize::from(code))
+        .copied()
+        .unwrap_or("?");
+    for (slot, c) in out.iter_mut().zip(name.chars()) {
+        *slot = u32::from(c);
+    }
+    PyFixedUnicode(out)
+}
+
+/// `ValueError`: an output array was reshaped or resized from Python.
+fn buffer_error(name: &str, cause: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(format!(
+        "the output array `{name}` was changed in place ({cause}); \
+         read the arrays of buffers(), do not reshape or resize them"
+    ))
+}
+
+/// The values of an output array of the batch, read under the GIL.
+fn output<'a, T: numpy::Element>(
+    array: &'a Py<PyArrayDyn<T>>,
+    py: Python<'a>,
+    name: &str,
+) -> PyResult<&'a [T]> {
+    // SAFETY: the batch's output arrays are written only inside
+    // `PyVecEnv::with_outputs`, which holds the object's exclusive borrow; the
+    // caller holds a borrow of the object for as long as the slice lives.
+    unsafe { array.bind(py).as_slice() }.map_err(|e| buffer_error(name, e))
+}
 
 /// A `BusyError`: another thread holds the environment.
 fn busy() -> PyErr {
@@ -312,9 +447,9 @@ impl PyVecEnv {
     ) -> PyResult<()> {
         let py = slf.py();
         write(slf)?
-            .with_outputs(py, |env, out| {
+            .with_outputs(py, |env, _, out| {
                 env.reset(seed, seeds.as_deref(), mask.as_deref(), out)
-            })
+            })?
             .map_err(NativeError::from)?;
         Ok(())
     }
@@ -323,36 +458,96 @@ impl PyVecEnv {
     fn step(slf: &Bound<'_, Self>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
         let py = slf.py();
         let mut this = write(slf)?;
-        let (n, a) = (this.env.num_envs(), this.env.action_dim());
-        let (array, copied, widened);
-        let values: &[f64] = if let Ok(single) = actions.cast::<PyArray2<f32>>() {
-            // float32, the dtype of the action space: widened here (exactly),
-            // which costs less than numpy's conversion to a new array.
-            let single = single
-                .try_readonly()
-                .map_err(|e| action_error(PyValueError::new_err(format!("actions: {e}"))))?;
-            check_shape("actions", single.shape(), &[n, a]).map_err(action_error)?;
-            widened = single
-                .as_array()
-                .iter()
-                .map(|&x| f64::from(x))
-                .collect::<Vec<f64>>();
-            &widened
-        } else {
-            array = as_f64_array(actions, "actions").map_err(action_error)?;
-            check_shape("actions", array.shape(), &[n, a]).map_err(action_error)?;
-            match array.as_slice() {
-                Ok(slice) => slice,
-                Err(_) => {
-                    copied = array.as_array().iter().copied().collect::<Vec<f64>>();
-                    &copied
-                }
-            }
-        };
-        check_finite("actions", values, &[n, a]).map_err(action_error)?;
-        this.with_outputs(py, |env, out| env.step(values, out))
-            .map_err(NativeError::from)?;
+        let shape = [this.env.num_envs(), this.env.action_dim()];
+        this.step_with(py, actions, &shape)?;
         Ok(())
+    }
+
+    /// Steps a batch of one environment with `action` of shape `(action_dim,)`
+    /// and returns its outcome as new objects: `(obs, reward, terminated,
+    /// truncated, reward_terms, diverged)`, with `obs` a new float32 array,
+    /// `reward_terms` a tuple in `REWARD_TERM_NAMES` order and `diverged` an
+    /// index of `DIVERGENCE_NAMES`. The output arrays are written as by `step`.
+    fn step_single<'py>(
+        slf: &Bound<'py, Self>,
+        action: &Bound<'py, PyAny>,
+    ) -> PyResult<SingleStep<'py>> {
+        let py = slf.py();
+        let mut this = write(slf)?;
+        if this.env.num_envs() != 1 {
+            return Err(PyValueError::new_err(format!(
+                "step_single steps a batch of one environment; this one has {}",
+                this.env.num_envs()
+            )));
+        }
+        let shape = [this.env.action_dim()];
+        this.step_with(py, action, &shape)?;
+        let terms = output(&this.reward_terms, py, "reward_terms")?;
+        Ok((
+            PyArray1::from_slice(py, output(&this.obs, py, "obs")?),
+            output(&this.rewards, py, "rewards")?[0],
+            output(&this.terminated, py, "terminated")?[0],
+            output(&this.truncated, py, "truncated")?[0],
+            (terms[0], terms[1], terms[2], terms[3]),
+            output(&this.diverged, py, "diverged")?[0],
+        ))
+    }
+
+    /// Steps every environment with `actions` of shape `(num_envs,
+    /// action_dim)` and returns the outcome as new arrays in Gymnasium's
+    /// vector form: `(obs, rewards, terminated, truncated, infos, ended,
+    /// any_ended)`. `infos` holds every reward term and `diverged` (its
+    /// `DIVERGENCE_NAMES` entry), each with its `_` mask: the environments
+    /// stepped, i.e. not only reset by this call. `ended` is `terminated |
+    /// truncated`. The output arrays are written as by `step`.
+    fn step_vector<'py>(
+        slf: &Bound<'py, Self>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<VectorStep<'py>> {
+        let py = slf.py();
+        let mut this = write(slf)?;
+        let n = this.env.num_envs();
+        let shape = [n, this.env.action_dim()];
+        let stepped: Vec<bool> = (0..n).map(|i| !this.env.awaiting_reset(i)).collect();
+        this.step_with(py, actions, &shape)?;
+        let terminated = output(&this.terminated, py, "terminated")?;
+        let truncated = output(&this.truncated, py, "truncated")?;
+        let ended: Vec<bool> = terminated
+            .iter()
+            .zip(truncated)
+            .map(|(&a, &b)| a | b)
+            .collect();
+        let any_ended = ended.contains(&true);
+        let infos = PyDict::new(py);
+        let keys = &this.info_keys;
+        let terms = output(&this.reward_terms, py, "reward_terms")?;
+        for (k, (name, mask)) in keys.terms.iter().zip(&keys.term_masks).enumerate() {
+            let column: Vec<f64> = terms
+                .iter()
+                .skip(k)
+                .step_by(REWARD_TERMS)
+                .copied()
+                .collect();
+            infos.set_item(name.bind(py), PyArray1::from_vec(py, column))?;
+            infos.set_item(mask.bind(py), PyArray1::from_slice(py, &stepped))?;
+        }
+        let names: Vec<DivergenceName> = output(&this.diverged, py, "diverged")?
+            .iter()
+            .map(|&code| divergence_name(code))
+            .collect();
+        infos.set_item(keys.diverged.bind(py), PyArray1::from_vec(py, names))?;
+        infos.set_item(keys.diverged_mask.bind(py), PyArray1::from_vec(py, stepped))?;
+        let obs = output(&this.obs, py, "obs")?;
+        let obs = PyArray1::from_slice(py, obs).reshape([n, this.env.obs_dim()])?;
+        Ok((
+            obs,
+            PyArray1::from_slice(py, output(&this.rewards, py, "rewards")?),
+            PyArray1::from_slice(py, terminated),
+            PyArray1::from_slice(py, truncated),
+            infos,
+            PyArray1::from_vec(py, ended),
+            any_ended,
+        ))
     }
 
     /// The metrics of environment `index`'s last finished episode.
@@ -392,7 +587,7 @@ impl PyVecEnv {
         let snapshot = EnvSnapshot::from_bytes(state).map_err(NativeError::from)?;
         let py = slf.py();
         write(slf)?
-            .with_outputs(py, |env, out| env.restore(index, &snapshot, out))
+            .with_outputs(py, |env, _, out| env.restore(index, &snapshot, out))?
             .map_err(NativeError::from)?;
         Ok(())
     }
@@ -481,6 +676,37 @@ impl PyVecEnv {
 }
 
 impl PyVecEnv {
+    /// Copies `actions`, which must have exactly `shape`, into `self.actions`
+    /// as float64 (float32, the action space's dtype, widened exactly; other
+    /// real dtypes and array-likes through numpy's conversion). A wrong shape
+    /// or a non-finite value raises `ActionError` naming the element.
+    fn read_actions(&mut self, actions: &Bound<'_, PyAny>, shape: &[usize]) -> PyResult<()> {
+        self.actions.clear();
+        if let Ok(single) = actions.cast::<PyArrayDyn<f32>>() {
+            copy_actions(&mut self.actions, single, shape, f64::from)?;
+        } else if let Ok(double) = actions.cast::<PyArrayDyn<f64>>() {
+            copy_actions(&mut self.actions, double, shape, |x| x)?;
+        } else {
+            let array = as_f64_array(actions, "actions").map_err(action_error)?;
+            check_shape("actions", array.shape(), shape).map_err(action_error)?;
+            self.actions.extend(array.as_array().iter().copied());
+        }
+        check_finite("actions", &self.actions, shape).map_err(action_error)
+    }
+
+    /// Steps every environment with `actions`, which must have `shape`.
+    fn step_with(
+        &mut self,
+        py: Python<'_>,
+        actions: &Bound<'_, PyAny>,
+        shape: &[usize],
+    ) -> PyResult<()> {
+        self.read_actions(actions, shape)?;
+        self.with_outputs(py, |env, a, out| env.step(a, out))?
+            .map_err(NativeError::from)?;
+        Ok(())
+    }
+
     /// `IndexError` unless `index` is an environment of the batch.
     fn check_index(&self, index: usize) -> PyResult<()> {
         Ok(self.env.check_index(index).map_err(NativeError::from)?)
@@ -514,6 +740,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(baseline_config, m)?)?;
     m.add_function(wrap_pyfunction!(default_env_config, m)?)?;
     m.add_function(wrap_pyfunction!(observation_features, m)?)?;
+    m.add("REWARD_TERM_NAMES", REWARD_TERM_NAMES)?;
+    m.add("DIVERGENCE_NAMES", DIVERGENCE_NAMES)?;
     Ok(())
 }
 

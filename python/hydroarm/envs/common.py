@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hydroarm import _native
 from hydroarm._native import ActionError, ConfigError
 from hydroarm._native import VecEnv as NativeVecEnv
 
@@ -29,15 +30,10 @@ __all__ = [
     "controller_entries",
 ]
 
-REWARD_TERMS: tuple[str, ...] = (
-    "tracking_error",
-    "torque_penalty",
-    "action_rate_penalty",
-    "power",
-)
+REWARD_TERMS: tuple[str, ...] = tuple(_native.REWARD_TERM_NAMES)
 """The info keys of the unweighted reward terms, in the native ``reward_terms`` order."""
 
-DIVERGED: tuple[str, ...] = ("", "max_error", "non_finite")
+DIVERGED: tuple[str, ...] = tuple(_native.DIVERGENCE_NAMES)
 """``info["diverged"]`` by native code: none, ``|θd − θ| > max_error``, non-finite state."""
 
 METRIC_NAMES: tuple[str, ...] = (

@@ -379,23 +379,22 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         self, action: NDArray[Any]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Advances ``frame_skip`` control ticks with ``action`` held."""
-        native, out = self._native, self._outputs
-        native.step(check_actions(action, self._action_shape).reshape(1, -1))
-        terminated = bool(out.terminated[0])
-        truncated = bool(out.truncated[0])
-        tracking, torque, rate, power = out.reward_terms[0].tolist()
+        native = self._native
+        if type(action) is not np.ndarray or action.dtype.kind not in "biuf":
+            action = check_actions(action, self._action_shape)
+        obs, reward, terminated, truncated, terms, diverged = native.step_single(action)
         info: dict[str, Any] = {
-            REWARD_TERMS[0]: tracking,
-            REWARD_TERMS[1]: torque,
-            REWARD_TERMS[2]: rate,
-            REWARD_TERMS[3]: power,
-            "diverged": DIVERGED[int(out.diverged[0])],
+            REWARD_TERMS[0]: terms[0],
+            REWARD_TERMS[1]: terms[1],
+            REWARD_TERMS[2]: terms[2],
+            REWARD_TERMS[3]: terms[3],
+            "diverged": DIVERGED[diverged],
         }
         if terminated or truncated:
             info["episode_metrics"] = _metrics(native.episode_metrics(0))
         if self.render_mode == "human":
             self.render()
-        return out.obs[0].copy(), float(out.rewards[0]), terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override, unused-ignore]
         """The current frame (``"rgb_array"``), or shows it in a window (``"human"``)."""

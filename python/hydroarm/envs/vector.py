@@ -317,18 +317,32 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     ]:
         """Steps every environment; see the class docstring for autoreset and infos."""
         native, out = self._native, self._outputs
-        native.step(check_actions(actions, self._action_shape))
+        if type(actions) is not np.ndarray or actions.dtype.kind not in "biuf":
+            actions = check_actions(actions, self._action_shape)
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:
+            # The arrays and infos come new from the native step, with the
+            # masks of the environments it stepped (not only reset).
+            obs, rewards, terminated, truncated, infos, ended, any_ended = native.step_vector(
+                actions
+            )
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+                self._autoreset = ended
+            if any_ended:
+                infos["episode_metrics"] = self._episode_metrics(ended)
+                infos["_episode_metrics"] = ended.copy()
+            if self.render_mode == "human":
+                self.render()
+            return obs, rewards, terminated, truncated, infos
+        # Same-step autoreset: the final observations and infos of the
+        # episodes that ended beside the new episodes' first ones.
+        native.step(actions)
         terminated = out.terminated.copy()
         truncated = out.truncated.copy()
         ended = terminated | truncated
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            stepped = ~self._autoreset
-            self._autoreset = ended
+        if not ended.any():
+            infos = self._step_info(np.ones(self.num_envs, dtype=bool))
         else:
-            stepped = np.ones(self.num_envs, dtype=bool)
-        infos: dict[str, Any]
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
-            infos = self._step_info(stepped & ~ended)
+            infos = self._step_info(~ended)
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(ended):
                 final_obs[i] = out.final_obs[i].copy()
@@ -337,11 +351,6 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             final_info["_episode_metrics"] = ended.copy()
             infos["final_obs"], infos["_final_obs"] = final_obs, ended.copy()
             infos["final_info"], infos["_final_info"] = final_info, ended.copy()
-        else:
-            infos = self._step_info(stepped)
-            if ended.any():
-                infos["episode_metrics"] = self._episode_metrics(ended)
-                infos["_episode_metrics"] = ended.copy()
         if self.render_mode == "human":
             self.render()
         return out.obs.copy(), out.rewards.copy(), terminated, truncated, infos

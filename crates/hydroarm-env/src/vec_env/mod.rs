@@ -363,6 +363,13 @@ impl VecEnv {
         self.shared.episode_steps
     }
 
+    /// Whether environment `i`'s episode has ended and it waits to be reset:
+    /// by the next [`VecEnv::step`] (`Autoreset::NextStep`, which then only
+    /// resets it) or by [`VecEnv::reset`] (`Autoreset::Disabled`).
+    pub fn awaiting_reset(&self, i: usize) -> bool {
+        self.batch.phase[i] == Phase::Ended
+    }
+
     /// The metrics of environment `i`'s last finished episode.
     pub fn episode_metrics(&self, i: usize) -> Metrics {
         self.batch.finished[i]

@@ -1,0 +1,110 @@
+"""The native one-call steps behind the Gymnasium surfaces: ``step_single``
+(``TrackingEnv.step``) and ``step_vector`` (``TrackingVectorEnv.step``) return
+new objects equal to what the output buffers hold after a plain ``step``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hydroarm import _native
+from hydroarm.envs import DIVERGED, REWARD_TERMS, native_batch
+
+SHORT: dict[str, Any] = {"duration": 0.3, "control": "residual"}  # 30 steps of 100 ticks
+
+
+def _pair(num_envs: int, **patch: Any) -> tuple[_native.VecEnv, _native.VecEnv]:
+    a = native_batch(num_envs, "tracking", **SHORT, **patch)
+    b = native_batch(num_envs, "tracking", **SHORT, **patch)
+    a.reset(seed=3)
+    b.reset(seed=3)
+    return a, b
+
+
+def _actions(rng: np.random.Generator, num_envs: int) -> Any:
+    return rng.uniform(-1.0, 1.0, size=(num_envs, 2)).astype(np.float32)
+
+
+def test_step_single_returns_what_step_writes_in_new_objects() -> None:
+    env, twin = _pair(1)
+    buffers = twin.buffers()
+    rng = np.random.default_rng(0)
+    for _ in range(40):  # past the end of an episode (30 steps)
+        action = _actions(rng, 1)
+        obs, reward, terminated, truncated, terms, diverged = env.step_single(action[0])
+        twin.step(action)
+        assert np.array_equal(obs, buffers["obs"][0]) and obs.dtype == np.float32
+        assert not np.shares_memory(obs, env.buffers()["obs"])
+        assert reward == buffers["rewards"][0]
+        assert (terminated, truncated) == (buffers["terminated"][0], buffers["truncated"][0])
+        assert terms == tuple(buffers["reward_terms"][0])
+        assert diverged == buffers["diverged"][0]
+        assert isinstance(reward, float) and isinstance(terminated, bool)
+        if terminated or truncated:
+            env.reset()
+            twin.reset()
+
+
+def test_step_vector_infos_mask_the_environments_only_reset() -> None:
+    env, twin = _pair(3, autoreset="next_step")
+    buffers = twin.buffers()
+    rng = np.random.default_rng(1)
+    masks = []
+    waiting = np.zeros(3, dtype=bool)
+    for k in range(70):
+        if k == 45:
+            # Environment 0 restarts by hand; 1 and 2 wait for their autoreset.
+            env.reset(mask=[True, False, False])
+            twin.reset(mask=[True, False, False])
+            waiting[0] = False
+        actions = _actions(rng, 3)
+        obs, rewards, terminated, truncated, infos, ended, any_ended = env.step_vector(actions)
+        twin.step(actions)
+        assert np.array_equal(obs, buffers["obs"]) and obs.shape == (3, env.obs_dim)
+        assert np.array_equal(rewards, buffers["rewards"])
+        assert np.array_equal(terminated, buffers["terminated"])
+        assert np.array_equal(truncated, buffers["truncated"])
+        assert np.array_equal(ended, terminated | truncated) and any_ended == ended.any()
+        for k_term, name in enumerate(REWARD_TERMS):
+            assert np.array_equal(infos[name], buffers["reward_terms"][:, k_term])
+        assert list(infos["diverged"]) == [DIVERGED[c] for c in buffers["diverged"]]
+        assert infos["diverged"].dtype == np.array(DIVERGED).dtype
+        mask = infos["_diverged"]
+        assert np.array_equal(mask, ~waiting)
+        for name in REWARD_TERMS:
+            assert np.array_equal(infos[f"_{name}"], mask)
+            assert not np.shares_memory(infos[f"_{name}"], mask)
+        for array in (obs, rewards, terminated, truncated):
+            assert not any(np.shares_memory(array, b) for b in env.buffers().values())
+        masks.append(mask)
+        waiting = ended
+    # Some steps only reset some environments: the masks differ between them.
+    assert any(m.any() and not m.all() for m in masks)
+    assert any(not m.any() for m in masks)
+
+
+def test_a_diverged_environment_is_named_in_the_vector_infos() -> None:
+    huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e4, 1e4]}}
+    env, _ = _pair(2, **huge)
+    for _ in range(50):
+        _, _, terminated, _, infos, _, _ = env.step_vector(np.zeros((2, 2)))
+        if terminated.any():
+            break
+    assert terminated.all() and list(infos["diverged"]) == ["max_error"] * 2
+
+
+def test_step_single_needs_a_batch_of_one_and_checks_the_action() -> None:
+    env, _ = _pair(2)
+    with pytest.raises(ValueError, match="batch of one environment; this one has 2"):
+        env.step_single(np.zeros(2))
+    single, _ = _pair(1)
+    state = single.get_state(0)
+    with pytest.raises(_native.ActionError, match=r"must have shape \(2,\), got shape \(1, 2\)"):
+        single.step_single(np.zeros((1, 2)))
+    with pytest.raises(_native.ActionError, match=r"actions\[1\] = nan"):
+        single.step_single(np.array([0.0, np.nan], dtype=np.float32))
+    with pytest.raises(_native.ActionError, match=r"must have shape \(2, 2\), got shape \(2,\)"):
+        env.step_vector(np.zeros(2))
+    assert single.get_state(0) == state
