@@ -9,6 +9,7 @@ use hydroarm_scenario::{Scenario, ScenarioRng};
 
 use super::batch::Slots;
 use super::finish::{finish_step, Divergence, StepTotals};
+use super::observation::{observation_inputs, ObservationInputs};
 use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
@@ -120,6 +121,7 @@ pub(super) fn step_block<const W: usize>(
         alive,
         block: &mut block,
         totals: BlockTotals::default(),
+        observations: [ObservationInputs::default(); W],
     };
     Frames {
         shared,
@@ -128,11 +130,11 @@ pub(super) fn step_block<const W: usize>(
         drive: &drive,
     }
     .run(&mut run);
-    let totals = run.totals;
+    let (totals, observations) = (run.totals, run.observations);
     for l in 0..n {
         if alive.0[l] {
             s.lanes[start + l] = block.lane(l);
-            finish_step(shared, s, start + l, &totals.lane(l));
+            finish_step(shared, s, start + l, &totals.lane(l), &observations[l]);
         }
     }
 }
@@ -146,6 +148,8 @@ struct BlockRun<'a, const W: usize> {
     alive: Mask<W>,
     block: &'a mut Block<W>,
     totals: BlockTotals<W>,
+    /// The observation inputs of the lanes that stepped, at their new state.
+    observations: [ObservationInputs; W],
 }
 
 /// The ticks of one agent step of a block: the hot loop, compiled once per
@@ -198,8 +202,10 @@ impl<const W: usize> Frames<'_, W> {
             alive,
             block,
             totals,
+            observations,
         } = run;
-        let mut alive = *alive;
+        let stepped = *alive;
+        let mut alive = stepped;
         let shared = self.shared;
         let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
@@ -247,5 +253,6 @@ impl<const W: usize> Frames<'_, W> {
             alive = alive & !(non_finite | too_far);
         }
         acc.scatter(metrics);
+        *observations = observation_inputs(shared, self.gains, block, scenarios, stepped);
     }
 }
