@@ -251,7 +251,7 @@ macro_rules! py_vec_env {
             }
 
             /// Runs `f` with every output array as a mutable slice and `self.actions`,
-            /// the GIL released.
+            /// the GIL released unless the call is short ([`HOLD_GIL_TICKS`]).
             ///
             /// The arrays are not borrowed through numpy's borrow tracking, which
             /// costs more than a small step (nine acquisitions and releases): they
@@ -271,7 +271,11 @@ macro_rules! py_vec_env {
                 let out = unsafe {
                     Outputs { $($name: $name.as_slice_mut().map_err(|e| buffer_error(stringify!($name), e))?,)* }
                 };
+                let ticks = self.env.num_envs() * self.env.config().frame_skip as usize;
                 let (env, actions) = (&mut self.env, &self.actions[..]);
+                if ticks <= HOLD_GIL_TICKS {
+                    return Ok(f(env, actions, out));
+                }
                 Ok(py.detach(move || f(env, actions, out)))
             }
         }
@@ -279,6 +283,11 @@ macro_rules! py_vec_env {
 }
 
 hydroarm_env::output_buffers!(py_vec_env);
+
+/// A call on a batch of at most this many env-ticks per step (`num_envs ·
+/// frame_skip`) keeps the GIL: releasing and taking it back costs about as
+/// much as such a step, and other threads would gain a few microseconds.
+const HOLD_GIL_TICKS: usize = 16;
 
 /// Appends the elements of `array`, which must have `shape`, to `out` in C
 /// order, each through `widen`.
