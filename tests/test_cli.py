@@ -16,7 +16,7 @@ import pytest
 
 import hydroarm
 from hydroarm import PAPER_BASELINES, Plant, PlantParams, __version__
-from hydroarm.bench import TARGETS, grid
+from hydroarm.bench import TARGETS, BenchCell, BenchResult, grid, target_checks
 from hydroarm.cli import main, paper_disturbance, simulate_open_loop
 from hydroarm.plots import FIGURE_FILES
 from hydroarm.report import PAPER_TABLE4, _finite
@@ -240,3 +240,31 @@ def test_soak_samples_memory_counts_episodes_and_finds_no_non_finite_output(
     assert main(["soak", "--steps", "3200", "--num-envs", "16", "--interval", "1600"]) == 0
     out = capsys.readouterr().out
     assert "3,200 env-steps, 288 episodes" in out and "non-finite outputs: 0" in out
+
+
+def test_bench_targets_compare_each_cell_with_its_bound() -> None:
+    def cell(
+        backend: str, n: int, control: str, fs: int, us: float, calls: int = 1000
+    ) -> BenchCell:
+        return BenchCell(backend, n, control, fs, 1, calls, us * 1e-6 * calls)
+
+    cells = [
+        cell("hydroarm", 1, "direct", 1, 1.5),  # on the bound: met
+        cell("gymnasium-make", 1, "residual", 1, 2.9),
+        cell("gymnasium-make-vec", 1, "residual", 1, 3.1),  # over: not met
+        cell("hydroarm", 256, "direct", 1, 100.0),
+        cell("acrobot", 256, "sync-vector", 1, 10_000.0),
+    ]
+    checks = {
+        text: (measured, met) for text, measured, met in target_checks(BenchResult(cells, 1.0))
+    }
+    assert checks[TARGETS["overhead"]] == ("1.50 µs", True)
+    assert checks[TARGETS["make"]] == ("2.90 µs", True)
+    assert checks[TARGETS["make_vec"]] == ("3.10 µs", False)
+    assert checks[TARGETS["vs_acrobot"]] == ("100.0x", True)
+    assert checks[TARGETS["vs_envpool"]][1] is None  # envpool not measured
+    assert checks[TARGETS["throughput"]][1] is None
+    # envpool at 256 steps in 0.0001 s per call: hydroarm's 100 µs is 1x, not 10x.
+    peer = cell("envpool", 256, "acrobot", 1, 100.0)
+    checks = {t: (m, ok) for t, m, ok in target_checks(BenchResult([*cells, peer], 1.0))}
+    assert checks[TARGETS["vs_envpool"]] == ("1.0x", False)
