@@ -268,3 +268,19 @@ def test_bench_targets_compare_each_cell_with_its_bound() -> None:
     peer = cell("envpool", 256, "acrobot", 1, 100.0)
     checks = {t: (m, ok) for t, m, ok in target_checks(BenchResult([*cells, peer], 1.0))}
     assert checks[TARGETS["vs_envpool"]] == ("1.0x", False)
+
+
+def test_bench_per_call_prints_one_positive_figure_per_call(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["bench", "--per-call", "--calls", "20", "--repeats", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    labels = [line.rsplit(maxsplit=1)[0] for line in lines]
+    assert labels == [
+        "native VecEnv.step N=1 direct (µs)",
+        "native VecEnv.step N=1 residual (µs)",
+        "gymnasium-make step (µs)",
+        "gymnasium-make-vec step (µs)",
+        "native VecEnv.step N=256 residual (ns per env-step)",
+    ]
+    assert all(float(line.split()[-1]) > 0.0 for line in lines)

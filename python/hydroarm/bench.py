@@ -16,6 +16,7 @@ never assert them.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
@@ -33,7 +34,9 @@ __all__ = [
     "TARGETS",
     "BenchCell",
     "BenchResult",
+    "best_us_per_call",
     "format_bench",
+    "per_call",
     "grid",
     "measure",
     "run_bench",
@@ -173,14 +176,28 @@ def measure(step: Callable[[], object], budget: float) -> tuple[int, float]:
     return calls, elapsed
 
 
-def _bench_hydroarm(
-    num_envs: int, control: str, frame_skip: int, num_threads: int, budget: float
-) -> BenchCell:
-    patch = {"control": control, "frame_skip": frame_skip, "num_threads": num_threads}
+def _native_stepper(
+    num_envs: int, control: str, frame_skip: int, num_threads: int, duration: float | None = None
+) -> Callable[[], object]:
+    """A reset native batch's ``step`` with zero float64 actions."""
+    patch: dict[str, Any] = {
+        "control": control,
+        "frame_skip": frame_skip,
+        "num_threads": num_threads,
+    }
+    if duration is not None:
+        patch["duration"] = duration
     env = _native.VecEnv(num_envs, to_native_json(patch))
     env.reset(seed=0)
     actions = np.zeros((num_envs, 2), dtype=np.float64)
-    calls, seconds = measure(lambda: env.step(actions), budget)
+    return lambda: env.step(actions)
+
+
+def _bench_hydroarm(
+    num_envs: int, control: str, frame_skip: int, num_threads: int, budget: float
+) -> BenchCell:
+    step = _native_stepper(num_envs, control, frame_skip, num_threads)
+    calls, seconds = measure(step, budget)
     return BenchCell("hydroarm", num_envs, control, frame_skip, num_threads, calls, seconds)
 
 
@@ -224,27 +241,79 @@ def _bench_acrobot(num_envs: int | None, budget: float) -> BenchCell:
     return BenchCell("acrobot", num_envs, "sync-vector", 1, 1, calls, seconds)
 
 
-def _bench_surfaces(budget: float) -> list[BenchCell]:
-    """One ``step`` call of ``gymnasium.make(...).unwrapped`` and of
-    ``gymnasium.make_vec(..., num_envs=1)``, N = 1, ``frame_skip = 1``, residual
-    control (the episode outlasts the budget, so no reset is timed)."""
+SURFACE_KWARGS: dict[str, Any] = {"frame_skip": 1, "control": "residual", "duration": 1e4}
+"""The Gymnasium surfaces' configuration in the benchmarks: N = 1, one tick per
+step, residual control, an episode that outlasts any budget (no reset is timed)."""
+
+
+def _surface_steppers() -> list[tuple[str, Callable[[], object], Callable[[], None]]]:
+    """``(backend, step, close)`` of ``gymnasium.make(...).unwrapped`` and of
+    ``gymnasium.make_vec(..., num_envs=1)``, reset, with zero float32 actions."""
     import gymnasium
 
-    kwargs: dict[str, Any] = {"frame_skip": 1, "control": "residual", "duration": 1e4}
-    single = gymnasium.make("hydroarm/Tracking-v0", **kwargs).unwrapped
+    single = gymnasium.make("hydroarm/Tracking-v0", **SURFACE_KWARGS).unwrapped
     single.reset(seed=0)
     action = np.zeros(2, dtype=np.float32)
-    calls, seconds = measure(lambda: single.step(action), budget)
-    cells = [BenchCell("gymnasium-make", 1, "residual", 1, 1, calls, seconds)]
     vec = gymnasium.make_vec(
-        "hydroarm/Tracking-v0", num_envs=1, vectorization_mode="vector_entry_point", **kwargs
+        "hydroarm/Tracking-v0",
+        num_envs=1,
+        vectorization_mode="vector_entry_point",
+        **SURFACE_KWARGS,
     )
     vec.reset(seed=0)
     actions = np.zeros((1, 2), dtype=np.float32)
-    calls, seconds = measure(lambda: vec.step(actions), budget)
-    cells.append(BenchCell("gymnasium-make-vec", 1, "residual", 1, 1, calls, seconds))
-    vec.close()
+    return [
+        ("gymnasium-make", lambda: single.step(action), lambda: None),
+        ("gymnasium-make-vec", lambda: vec.step(actions), vec.close),
+    ]
+
+
+def _bench_surfaces(budget: float) -> list[BenchCell]:
+    """One ``step`` call of each Gymnasium surface (:func:`_surface_steppers`)."""
+    cells = []
+    for backend, step, close in _surface_steppers():
+        calls, seconds = measure(step, budget)
+        cells.append(BenchCell(backend, 1, "residual", 1, 1, calls, seconds))
+        close()
     return cells
+
+
+def best_us_per_call(step: Callable[[], object], calls: int, repeats: int) -> float:
+    """µs per call of ``step``: the best of ``repeats`` loops of ``calls`` calls."""
+    step()
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            step()
+        best = min(best, (time.perf_counter() - start) / calls)
+    return best * 1e6
+
+
+PER_CALL_NUM_ENVS = 256
+"""The batch of the per-call table's ``frame_skip = 1`` row (µs per env-step)."""
+
+
+def per_call(calls: int = 20_000, repeats: int = 5) -> list[tuple[str, float]]:
+    """The per-call table: µs per ``step`` call at ``frame_skip = 1`` of the native
+    batch of one (residual and direct control), of the two Gymnasium surfaces,
+    and ns per env-step of a native batch of :data:`PER_CALL_NUM_ENVS` (residual,
+    one thread), each the best of ``repeats`` loops of ``calls`` calls (a tenth of
+    them for the batch). Run it under two builds alternately to compare them."""
+    rows = []
+    for control in CONTROLS:
+        step = _native_stepper(1, control, 1, 1, duration=1e4)
+        rows.append(
+            (f"native VecEnv.step N=1 {control} (µs)", best_us_per_call(step, calls, repeats))
+        )
+    for backend, step, close in _surface_steppers():
+        rows.append((f"{backend} step (µs)", best_us_per_call(step, calls, repeats)))
+        close()
+    n = PER_CALL_NUM_ENVS
+    step = _native_stepper(n, "residual", 1, 1, duration=1e4)
+    us = best_us_per_call(step, max(calls // 10, 1), repeats)
+    rows.append((f"native VecEnv.step N={n} residual (ns per env-step)", us * 1e3 / n))
+    return rows
 
 
 def envpool_version() -> str | None:

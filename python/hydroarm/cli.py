@@ -224,12 +224,26 @@ def _add_bench(subparsers: _Subparsers) -> None:
     parser.add_argument(
         "--quick", action="store_true", help="fewer cells (N = 1, 16; Acrobot N = 16)"
     )
+    parser.add_argument(
+        "--per-call",
+        action="store_true",
+        help="instead, µs per step call at frame_skip = 1 (native N = 1, the Gymnasium "
+        "surfaces, native N = 256 per env-step), best of --repeats loops of --calls calls",
+    )
+    parser.add_argument(
+        "--calls", type=_positive_int, default=20_000, help="calls per loop (20000)"
+    )
+    parser.add_argument("--repeats", type=_positive_int, default=5, help="loops (5)")
     parser.set_defaults(run=_run_bench)
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from hydroarm.bench import format_bench, run_bench
+    from hydroarm.bench import format_bench, per_call, run_bench
 
+    if args.per_call:
+        for label, value in per_call(calls=args.calls, repeats=args.repeats):
+            print(f"{label:52s} {value:9.2f}")
+        return 0
     result = run_bench(seconds=args.seconds, quick=args.quick)
     print(format_bench(result))
     if args.json is not None:
