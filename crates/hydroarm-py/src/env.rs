@@ -335,12 +335,14 @@ const REWARD_TERM_NAMES: [&str; REWARD_TERMS] = [
     "power",
 ];
 
-/// The keys of the vector infos, as Python strings made once per batch.
+/// The keys of the vector infos, as Python strings, and the `diverged`
+/// entries by code, made once per batch.
 struct InfoKeys {
     terms: [Py<PyString>; REWARD_TERMS],
     term_masks: [Py<PyString>; REWARD_TERMS],
     diverged: Py<PyString>,
     diverged_mask: Py<PyString>,
+    divergence_names: [DivergenceName; DIVERGENCE_NAMES.len()],
 }
 
 impl InfoKeys {
@@ -351,6 +353,13 @@ impl InfoKeys {
             term_masks: REWARD_TERM_NAMES.map(|name| key(&format!("_{name}"))),
             diverged: key("diverged"),
             diverged_mask: key("_diverged"),
+            divergence_names: DIVERGENCE_NAMES.map(|name| {
+                let mut out = [0; DIVERGENCE_NAME_LEN];
+                for (slot, c) in out.iter_mut().zip(name.chars()) {
+                    *slot = u32::from(c);
+                }
+                PyFixedUnicode(out)
+            }),
         }
     }
 }
@@ -360,24 +369,21 @@ const DIVERGENCE_NAMES: [&str; 3] = ["", "max_error", "non_finite"];
 
 const _: () = assert!(DIVERGENCE_NAMES.len() == Divergence::NonFinite as usize + 1);
 
-/// The longest of [`DIVERGENCE_NAMES`]: a numpy `<U10` string.
-const DIVERGENCE_NAME_LEN: usize = 10;
+/// The longest of [`DIVERGENCE_NAMES`]: the entries are numpy `<U10` strings.
+const DIVERGENCE_NAME_LEN: usize = {
+    let mut longest = 0;
+    let mut i = 0;
+    while i < DIVERGENCE_NAMES.len() {
+        if DIVERGENCE_NAMES[i].len() > longest {
+            longest = DIVERGENCE_NAMES[i].len();
+        }
+        i += 1;
+    }
+    longest
+};
 
 /// One entry of the `diverged` info array.
 type DivergenceName = PyFixedUnicode<DIVERGENCE_NAME_LEN>;
-
-/// The `<U10` entry of a divergence code.
-fn divergence_name(code: u8) -> DivergenceName {
-    let mut out = [0; DIVERGENCE_NAME_LEN];
-    let name = DIVERGENCE_NAMES
-        .get(usize::from(code))
-        .copied()
-        .unwrap_or("?");
-    for (slot, c) in out.iter_mut().zip(name.chars()) {
-        *slot = u32::from(c);
-    }
-    PyFixedUnicode(out)
-}
 
 /// `ValueError`: an output array was reshaped or resized from Python.
 fn buffer_error(name: &str, cause: impl std::fmt::Display) -> PyErr {
@@ -542,7 +548,7 @@ impl PyVecEnv {
         }
         let names: Vec<DivergenceName> = output(&this.diverged, py, "diverged")?
             .iter()
-            .map(|&code| divergence_name(code))
+            .map(|&code| keys.divergence_names[usize::from(code)])
             .collect();
         infos.set_item(keys.diverged.bind(py), PyArray1::from_vec(py, names))?;
         infos.set_item(keys.diverged_mask.bind(py), PyArray1::from_vec(py, stepped))?;
