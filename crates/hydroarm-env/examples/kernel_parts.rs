@@ -1,22 +1,39 @@
-//! Times the parts of the batched kernel on one block of 8 lanes, on each
-//! instruction set this CPU has: the plant's RK4 step, the controller
-//! (observer, law, limiter, observer step), a whole tick with its scenario
-//! sampling, and the scenario sampling alone.
-//! `cargo run --release -p hydroarm-env --example kernel_parts`
+//! Accounts for the batched kernel's cost per env-tick at the defaults
+//! (random spline reference; sines + Ornstein–Uhlenbeck + impulses;
+//! FTESO-GFTSMC; metrics and reward), on each instruction set this CPU has.
+//! It prints what it measured, then the account of docs/model.md §6.3,
+//! whose rows sum to the measured tick.
+//!
+//! `cargo run --release -p hydroarm-env --example kernel_parts -- [rounds]`
+//!
+//! Three kinds of rows, each the best of `rounds` (default 3), in ns per lane:
+//! - each part alone, in a loop over one block of 8 lanes;
+//! - the tick ([`tick`]) of a block of 8 lanes, with the scenario's parts
+//!   added one at a time: each row is what its part adds in context;
+//! - the vector environment's step at `N = 1024`, one thread, at
+//!   `frame_skip` 100 (the defaults, as `profile_vec`) and 1. Its cost per
+//!   tick is `a + b / frame_skip`: `a` is the block loop's cost per tick,
+//!   `b` the per-step work (reset check, gather, scatter, observation,
+//!   reward) per env-step.
 
 use hydroarm_control::{Baseline, GainLanes, ObserverLanes};
-use hydroarm_env::tick::{tick, Block, Drive, LoopSettings};
-use hydroarm_env::InstructionSet;
+use hydroarm_env::tick::{tick, Block, Drive, Lane, LoopSettings};
+use hydroarm_env::{
+    Buffers, Control, EnvConfig, InstructionSet, MetricsAccumulator, MetricsLanes, RecoveryConfig,
+    SampleLanes, VecEnv,
+};
 use hydroarm_numerics::{Lanes, Mask};
 use hydroarm_plant::{Model, Plant, PlantParams, State, StateLanes};
-use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioRng};
+use hydroarm_scenario::{
+    stream_rng, DisturbanceConfig, ReferenceConfig, Scenario, ScenarioConfig, ScenarioRng,
+};
 use std::hint::black_box;
 use std::time::Instant;
 
 const L: usize = 8;
-
-/// A part, run on the given instruction set.
-type Part<'p> = &'p dyn Fn(InstructionSet, &mut Parts<'_>, usize);
+/// Iterations of each loop over one block.
+const ITERATIONS: usize = 100_000;
+const DT: f64 = 1e-4;
 
 /// What one timing loop needs.
 struct Parts<'a> {
@@ -27,12 +44,15 @@ struct Parts<'a> {
     rngs: Vec<ScenarioRng>,
 }
 
+/// A part, run on the given instruction set for `n` iterations.
+type Part = fn(InstructionSet, &mut Parts<'_>, usize);
+
 #[inline(always)]
 fn plant_steps(p: &mut Parts<'_>, n: usize) {
     let mut s = StateLanes::<L>::from_fn(|l| State::from_array([0.1 * l as f64, 0.2, 0.5, -0.3]));
     let tau = [Lanes::splat(1.0), Lanes::splat(0.5)];
     for _ in 0..n {
-        s = black_box(p.model.rk4(&s, [tau; 3], &tau, 1e-4).0);
+        s = black_box(p.model.rk4(&s, [tau; 3], &tau, DT).0);
     }
 }
 
@@ -40,17 +60,70 @@ fn plant_steps(p: &mut Parts<'_>, n: usize) {
 fn controls(p: &mut Parts<'_>, n: usize) {
     let b = p.baseline;
     let mut x = ObserverLanes::<L>::default();
-    let y = [Lanes::from_fn(|l| 0.1 * l as f64), Lanes::splat(0.2)];
-    let r = [
-        [Lanes::splat(0.3); 2],
-        [Lanes::splat(0.1); 2],
-        [Lanes::splat(-0.2); 2],
-    ];
     let g = GainLanes::splat(b.gains());
     for k in 0..n {
-        let c = b.command_lanes(&g, &x, &y, &r);
-        let tau = b.limit_lanes(&g, &c.tau_w, Lanes::splat(k as f64 * 1e-4));
-        x = black_box(b.observe_lanes(&g, &x, &c, &tau, 1e-4));
+        x = black_box(control_phase(b, &g, &x, k).0);
+    }
+}
+
+#[inline(always)]
+fn references(p: &mut Parts<'_>, n: usize) {
+    for k in 0..n {
+        for s in &p.scenarios {
+            black_box(s.sample_reference(k as f64 * DT));
+        }
+    }
+}
+
+#[inline(always)]
+fn disturbances(p: &mut Parts<'_>, n: usize) {
+    for k in 0..n {
+        let (after, t) = ((k as f64 - 1.0) * DT, k as f64 * DT);
+        for s in &mut p.scenarios {
+            black_box(s.sample_disturbance(t));
+            black_box(s.impulse_onsets(after, t));
+        }
+    }
+}
+
+#[inline(always)]
+fn metrics(p: &mut Parts<'_>, n: usize) {
+    let rule = RecoveryConfig::default().rule(DT);
+    let mut acc = MetricsLanes::<L>::default();
+    let v = |x: f64| [Lanes::from_fn(|l| x + 1e-3 * l as f64), Lanes::splat(-x)];
+    let sample = SampleLanes {
+        tracking: v(1e-3),
+        observer_angle: v(1e-4),
+        observer_velocity: v(1e-2),
+        observer_disturbance: v(0.3),
+        tau: v(4.0),
+        theta_dot: v(0.5),
+        onsets: [0; L],
+    };
+    let _ = p;
+    for _ in 0..n {
+        acc.add(black_box(&sample), DT, &rule, Mask::splat(true));
+    }
+    black_box(acc);
+}
+
+/// What a step of the vector environment does around its ticks for one
+/// block: gather its plants, states and metric sums, and scatter them back.
+#[inline(always)]
+fn gathers(p: &mut Parts<'_>, n: usize) {
+    let plants = [Plant::new(PlantParams::default()).unwrap(); L];
+    let mut lanes = [Lane::default(); L];
+    let mut sums = [MetricsAccumulator::default(); L];
+    let _ = p;
+    for _ in 0..n {
+        let model = black_box(Model::<L>::gather(black_box(&plants)));
+        let block = black_box(Block::<L>::gather(black_box(&lanes)));
+        let acc = black_box(MetricsLanes::<L>::gather(black_box(&sums)));
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            *lane = block.lane(l);
+        }
+        acc.scatter(&mut sums);
+        black_box((&model, &lanes, &sums));
     }
 }
 
@@ -74,6 +147,41 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
     }
 }
 
+/// One tick of the controller at fixed measurements and reference: the
+/// observer's new estimates and the applied torque.
+#[inline(always)]
+fn control_phase(
+    b: &Baseline,
+    g: &GainLanes<L>,
+    x: &ObserverLanes<L>,
+    k: usize,
+) -> (ObserverLanes<L>, [Lanes<L>; 2]) {
+    let y = [Lanes::from_fn(|l| 0.1 * l as f64), Lanes::splat(0.2)];
+    let r = [
+        [Lanes::splat(0.3); 2],
+        [Lanes::splat(0.1); 2],
+        [Lanes::splat(-0.2); 2],
+    ];
+    let c = b.command_lanes(g, x, &y, &r);
+    let tau = b.limit_lanes(g, &c.tau_w, Lanes::splat(k as f64 * DT));
+    (b.observe_lanes(g, x, &c, &tau, DT), tau)
+}
+
+/// [`controls`] and [`plant_steps`] in one loop, the plant driven by the
+/// controller's torque: whether the two parts cost more together.
+#[inline(always)]
+fn both(p: &mut Parts<'_>, n: usize) {
+    let b = p.baseline;
+    let g = GainLanes::splat(b.gains());
+    let mut x = ObserverLanes::<L>::default();
+    let mut s = StateLanes::<L>::from_fn(|l| State::from_array([0.1 * l as f64, 0.2, 0.5, -0.3]));
+    for k in 0..n {
+        let (nx, tau) = control_phase(b, &g, &x, k);
+        x = black_box(nx);
+        s = black_box(p.model.rk4(&s, [tau; 3], &tau, DT).0);
+    }
+}
+
 /// `$part` compiled for the build target's baseline and for each instruction
 /// set of [`hydroarm_numerics::instruction_sets!`], dispatched by an [`InstructionSet`].
 macro_rules! per_instruction_set {
@@ -82,10 +190,10 @@ macro_rules! per_instruction_set {
     };
 }
 
-/// The dispatching closure of [`per_instruction_set!`].
+/// The dispatching function of [`per_instruction_set!`].
 macro_rules! dispatch_part {
-    ([$part:ident] $($name:ident => [$($feature:tt),*];)*) => {
-        move |isa: InstructionSet, p: &mut Parts<'_>, n: usize| {
+    ([$part:ident] $($name:ident => [$($feature:tt),*];)*) => {{
+        fn run(isa: InstructionSet, p: &mut Parts<'_>, n: usize) {
             match isa {
                 $(InstructionSet::$name => {
                     hydroarm_numerics::with_features!([$($feature),*]
@@ -101,63 +209,216 @@ macro_rules! dispatch_part {
             }
             $part(p, n)
         }
+        run as Part
+    }};
+}
+
+/// The scenario of the defaults with its reference replaced by the paper's
+/// when `spline` is false and only the first `terms` of its disturbance.
+fn scenario_config(spline: bool, terms: usize) -> ScenarioConfig {
+    let defaults = ScenarioConfig::random_tracking();
+    let DisturbanceConfig::Sum { terms: all } = defaults.disturbance else {
+        unreachable!("the defaults' disturbance is a sum");
     };
+    ScenarioConfig {
+        reference: if spline {
+            defaults.reference
+        } else {
+            ReferenceConfig::Paper {}
+        },
+        disturbance: DisturbanceConfig::Sum {
+            terms: all[..terms].to_vec(),
+        },
+        current: defaults.current,
+    }
+}
+
+/// Nanoseconds per lane of `part` on `isa` in the scenario `config`, best of `rounds`.
+fn time_part(part: Part, isa: InstructionSet, config: &ScenarioConfig, rounds: usize) -> f64 {
+    let plant = Plant::new(PlantParams::default()).unwrap();
+    let model = Model::<L>::gather(&[plant; L]);
+    let baseline = Baseline::from_name("fteso-gftsmc").unwrap();
+    let mut rng = stream_rng(0, 0);
+    let scenarios: Vec<Scenario> = (0..L)
+        .map(|_| Scenario::new(config, 100.0, &mut rng).unwrap())
+        .collect();
+    let settings = LoopSettings::new(DT, 1, 0.0, false, &scenarios[0]).unwrap();
+    let rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
+    (0..rounds)
+        .map(|_| {
+            let mut p = Parts {
+                model: &model,
+                baseline: &baseline,
+                settings: &settings,
+                scenarios: scenarios.clone(),
+                rngs: rngs.clone(),
+            };
+            let t = Instant::now();
+            part(isa, &mut p, ITERATIONS);
+            t.elapsed().as_secs_f64() * 1e9 / (ITERATIONS * L) as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Nanoseconds per env-tick of the vector environment at the defaults
+/// (residual control, zero actions, one thread, `N = 1024`), best of `rounds`.
+fn time_env(isa: InstructionSet, frame_skip: u32, rounds: usize) -> f64 {
+    const N: usize = 1024;
+    let config = EnvConfig {
+        control: Control::Residual,
+        frame_skip,
+        num_threads: 1,
+        instruction_set: isa,
+        ..EnvConfig::default()
+    };
+    let mut env = VecEnv::new(config, N).unwrap();
+    let mut buf = Buffers::for_env(&env);
+    env.reset(Some(0), None, None, buf.outputs()).unwrap();
+    let actions = vec![0.0; 2 * N];
+    // 2,000 ticks per environment and round (2·10⁶ in all), whatever `frame_skip`.
+    let steps = (2_000 / frame_skip as usize).max(1);
+    (0..rounds)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..steps {
+                env.step(&actions, buf.outputs()).unwrap();
+            }
+            t.elapsed().as_secs_f64() * 1e9 / (N * steps * frame_skip as usize) as f64
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 fn main() {
-    let plant = Plant::new(PlantParams::default()).unwrap();
-    let model = Model::<L>::gather(&[plant]);
-    let baseline = Baseline::from_name("fteso-gftsmc").unwrap();
-    let n = 200_000;
+    let rounds: usize = std::env::args()
+        .nth(1)
+        .map_or(3, |s| s.parse().expect("rounds"));
     let isas: Vec<InstructionSet> = InstructionSet::ALL[1..]
         .iter()
         .copied()
         .filter(|isa| isa.is_supported())
         .collect();
-    for (scenario, config) in [
-        ("paper", ScenarioConfig::paper()),
-        ("random", ScenarioConfig::random_tracking()),
-    ] {
-        let mut rng = stream_rng(0, 0);
-        let scenarios: Vec<Scenario> = (0..L)
-            .map(|_| Scenario::new(&config, 100.0, &mut rng).unwrap())
-            .collect();
-        let settings = LoopSettings::new(1e-4, 1, 0.0, false, &scenarios[0]).unwrap();
-        let rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
-        let fresh = || Parts {
-            model: &model,
-            baseline: &baseline,
-            settings: &settings,
-            scenarios: scenarios.clone(),
-            rngs: rngs.clone(),
-        };
-        let report = |name: &str, t: Instant| {
-            let ns = t.elapsed().as_secs_f64() * 1e9 / (n * L) as f64;
-            println!("{name:>28}: {ns:6.1} ns per lane");
-        };
-        let parts: [(&str, Part<'_>); 3] = [
-            ("rk4", &per_instruction_set!(plant_steps)),
-            ("control", &per_instruction_set!(controls)),
-            ("tick", &per_instruction_set!(ticks)),
-        ];
-        for (part, run) in parts {
-            if part != "tick" && scenario != "paper" {
-                continue; // the plant and controller parts do not sample the scenario
-            }
-            for &isa in &isas {
-                let t = Instant::now();
-                run(isa, &mut fresh(), n);
-                report(&format!("{part} {scenario} {}", isa.name()), t);
-            }
+    let defaults = scenario_config(true, 3);
+    let alone: [(&str, Part, ScenarioConfig); 6] = [
+        (
+            "RK4 plant step",
+            per_instruction_set!(plant_steps),
+            defaults.clone(),
+        ),
+        (
+            "observer + law + limiter + observer step",
+            per_instruction_set!(controls),
+            defaults.clone(),
+        ),
+        (
+            "spline reference",
+            per_instruction_set!(references),
+            defaults.clone(),
+        ),
+        (
+            "sines",
+            per_instruction_set!(disturbances),
+            scenario_config(true, 1),
+        ),
+        (
+            "sines + OU",
+            per_instruction_set!(disturbances),
+            scenario_config(true, 2),
+        ),
+        (
+            "sines + OU + impulses, with onsets",
+            per_instruction_set!(disturbances),
+            defaults.clone(),
+        ),
+    ];
+    let in_tick: [(&str, ScenarioConfig); 5] = [
+        ("paper reference, no disturbance", scenario_config(false, 0)),
+        ("+ spline reference", scenario_config(true, 0)),
+        ("+ sines", scenario_config(true, 1)),
+        ("+ OU", scenario_config(true, 2)),
+        ("+ impulses (the defaults)", defaults.clone()),
+    ];
+    let column = |isa: InstructionSet| -> Vec<f64> {
+        let mut v = Vec::new();
+        for (_, part, config) in &alone {
+            v.push(time_part(*part, isa, config, rounds));
         }
-        let mut p = fresh();
-        let t = Instant::now();
-        for k in 0..n {
-            for s in p.scenarios.iter_mut() {
-                black_box(s.sample_reference(k as f64 * 1e-4));
-                black_box(s.sample_disturbance(k as f64 * 1e-4));
-            }
+        for part in [
+            per_instruction_set!(metrics),
+            per_instruction_set!(gathers),
+            per_instruction_set!(both),
+        ] {
+            v.push(time_part(part, isa, &defaults, rounds));
         }
-        report(&format!("scenario {scenario}"), t);
+        for (_, config) in &in_tick {
+            v.push(time_part(per_instruction_set!(ticks), isa, config, rounds));
+        }
+        let (t100, t1) = (time_env(isa, 100, rounds), time_env(isa, 1, rounds));
+        // t(fs) = a + b / fs.
+        let b = (t1 - t100) / (1.0 - 0.01);
+        let a = t100 - b / 100.0;
+        v.extend([a, b, t100]);
+        v
+    };
+    let columns: Vec<Vec<f64>> = isas.iter().map(|&isa| column(isa)).collect();
+    let mut names: Vec<String> = alone.iter().map(|r| format!("alone: {}", r.0)).collect();
+    names.push("alone: metrics accumulation".into());
+    names.push("alone: gather + scatter of plant, state and metrics (per step)".into());
+    names.push("alone: observer + law + limiter, then RK4, in one loop".into());
+    names.extend(in_tick.iter().map(|r| format!("tick: {}", r.0)));
+    names.extend([
+        "vec env: block loop per tick (a)".into(),
+        "vec env: per-step work per env-step (b)".into(),
+        "vec env: all in at frame_skip 100 (a + b/100)".into(),
+    ]);
+    let header: Vec<&str> = isas.iter().map(|isa| isa.name()).collect();
+    let measured: Vec<Vec<f64>> = (0..names.len())
+        .map(|k| columns.iter().map(|c| c[k]).collect())
+        .collect();
+    print_table("ns per lane, measured", &header, &names, &measured);
+    println!();
+    let accounts: Vec<[f64; ACCOUNT.len()]> = columns.iter().map(|c| account(c)).collect();
+    let rows: Vec<Vec<f64>> = (0..ACCOUNT.len())
+        .map(|k| accounts.iter().map(|a| a[k]).collect())
+        .collect();
+    print_table("ns per env-tick, by part", &header, &ACCOUNT, &rows);
+}
+
+/// The rows of the account of a tick at the defaults, which sum to the last.
+const ACCOUNT: [&str; 9] = [
+    "observer + law + limiter + observer step, then the RK4 step",
+    "the rest of the tick at the paper scenario",
+    "a spline reference instead of the paper's",
+    "sines",
+    "Ornstein–Uhlenbeck noise",
+    "impulses and their onsets",
+    "metrics, step totals and divergence checks in the block loop",
+    "per-step work, 1/100 of an env-step's",
+    "all in, at the defaults",
+];
+
+/// [`ACCOUNT`] from one column of measured rows (in the order `main` prints them).
+fn account(c: &[f64]) -> [f64; ACCOUNT.len()] {
+    let (fused, tick) = (c[8], &c[9..14]);
+    let (a, b, all_in) = (c[14], c[15], c[16]);
+    [
+        fused,
+        tick[0] - fused,
+        tick[1] - tick[0],
+        tick[2] - tick[1],
+        tick[3] - tick[2],
+        tick[4] - tick[3],
+        a - tick[4],
+        b / 100.0,
+        all_in,
+    ]
+}
+
+/// Prints a markdown table of `rows` (one value per instruction set).
+fn print_table<S: AsRef<str>>(title: &str, header: &[&str], names: &[S], rows: &[Vec<f64>]) {
+    println!("| {title} | {} |", header.join(" | "));
+    println!("|---|{}", "---:|".repeat(header.len()));
+    for (name, values) in names.iter().zip(rows) {
+        let cells: Vec<String> = values.iter().map(|v| format!("{v:.1}")).collect();
+        println!("| {} | {} |", name.as_ref(), cells.join(" | "));
     }
 }
