@@ -337,29 +337,51 @@ fn main() {
         ("+ OU", scenario_config(true, 2)),
         ("+ impulses (the defaults)", defaults.clone()),
     ];
-    let column = |isa: InstructionSet| -> Vec<f64> {
+    // Per instruction set: the measured rows, then the account made from them.
+    let column = |isa: InstructionSet| -> (Vec<f64>, [f64; ACCOUNT.len()]) {
         let mut v = Vec::new();
         for (_, part, config) in &alone {
             v.push(time_part(*part, isa, config, rounds));
         }
-        for part in [
+        v.push(time_part(
             per_instruction_set!(metrics),
+            isa,
+            &defaults,
+            rounds,
+        ));
+        v.push(time_part(
             per_instruction_set!(gathers),
-            per_instruction_set!(both),
-        ] {
-            v.push(time_part(part, isa, &defaults, rounds));
-        }
-        for (_, config) in &in_tick {
-            v.push(time_part(per_instruction_set!(ticks), isa, config, rounds));
-        }
+            isa,
+            &defaults,
+            rounds,
+        ));
+        let fused = time_part(per_instruction_set!(both), isa, &defaults, rounds);
+        v.push(fused);
+        let tick: Vec<f64> = in_tick
+            .iter()
+            .map(|(_, config)| time_part(per_instruction_set!(ticks), isa, config, rounds))
+            .collect();
+        v.extend(&tick);
         let (t100, t1) = (time_env(isa, 100, rounds), time_env(isa, 1, rounds));
         // t(fs) = a + b / fs.
         let b = (t1 - t100) / (1.0 - 0.01);
         let a = t100 - b / 100.0;
         v.extend([a, b, t100]);
-        v
+        let account = [
+            fused,
+            tick[0] - fused,
+            tick[1] - tick[0],
+            tick[2] - tick[1],
+            tick[3] - tick[2],
+            tick[4] - tick[3],
+            a - tick[4],
+            b / 100.0,
+            t100,
+        ];
+        (v, account)
     };
-    let columns: Vec<Vec<f64>> = isas.iter().map(|&isa| column(isa)).collect();
+    let columns: Vec<(Vec<f64>, [f64; ACCOUNT.len()])> =
+        isas.iter().map(|&isa| column(isa)).collect();
     let mut names: Vec<String> = alone.iter().map(|r| format!("alone: {}", r.0)).collect();
     names.push("alone: metrics accumulation".into());
     names.push("alone: gather + scatter of plant, state and metrics (per step)".into());
@@ -372,18 +394,19 @@ fn main() {
     ]);
     let header: Vec<&str> = isas.iter().map(|isa| isa.name()).collect();
     let measured: Vec<Vec<f64>> = (0..names.len())
-        .map(|k| columns.iter().map(|c| c[k]).collect())
+        .map(|k| columns.iter().map(|c| c.0[k]).collect())
         .collect();
     print_table("ns per lane, measured", &header, &names, &measured);
     println!();
-    let accounts: Vec<[f64; ACCOUNT.len()]> = columns.iter().map(|c| account(c)).collect();
     let rows: Vec<Vec<f64>> = (0..ACCOUNT.len())
-        .map(|k| accounts.iter().map(|a| a[k]).collect())
+        .map(|k| columns.iter().map(|c| c.1[k]).collect())
         .collect();
     print_table("ns per env-tick, by part", &header, &ACCOUNT, &rows);
 }
 
-/// The rows of the account of a tick at the defaults, which sum to the last.
+/// The rows of the account of a tick at the defaults, which sum to the last:
+/// the controller and plant in one loop, then the differences of the tick
+/// rows, the block loop's `a` over the tick, and `b / 100`.
 const ACCOUNT: [&str; 9] = [
     "observer + law + limiter + observer step, then the RK4 step",
     "the rest of the tick at the paper scenario",
@@ -395,23 +418,6 @@ const ACCOUNT: [&str; 9] = [
     "per-step work, 1/100 of an env-step's",
     "all in, at the defaults",
 ];
-
-/// [`ACCOUNT`] from one column of measured rows (in the order `main` prints them).
-fn account(c: &[f64]) -> [f64; ACCOUNT.len()] {
-    let (fused, tick) = (c[8], &c[9..14]);
-    let (a, b, all_in) = (c[14], c[15], c[16]);
-    [
-        fused,
-        tick[0] - fused,
-        tick[1] - tick[0],
-        tick[2] - tick[1],
-        tick[3] - tick[2],
-        tick[4] - tick[3],
-        a - tick[4],
-        b / 100.0,
-        all_in,
-    ]
-}
 
 /// Prints a markdown table of `rows` (one value per instruction set).
 fn print_table<S: AsRef<str>>(title: &str, header: &[&str], names: &[S], rows: &[Vec<f64>]) {
