@@ -47,9 +47,14 @@ struct Parts<'a> {
 /// A part, run on the given instruction set for `n` iterations.
 type Part = fn(InstructionSet, &mut Parts<'_>, usize);
 
+/// The plant parts' starting states: each lane's arm at its own angle, moving.
+fn moving_arms() -> StateLanes<L> {
+    StateLanes::from_fn(|l| State::from_array([0.1 * l as f64, 0.2, 0.5, -0.3]))
+}
+
 #[inline(always)]
 fn plant_steps(p: &mut Parts<'_>, n: usize) {
-    let mut s = StateLanes::<L>::from_fn(|l| State::from_array([0.1 * l as f64, 0.2, 0.5, -0.3]));
+    let mut s = moving_arms();
     let tau = [Lanes::splat(1.0), Lanes::splat(0.5)];
     for _ in 0..n {
         s = black_box(p.model.rk4(&s, [tau; 3], &tau, DT).0);
@@ -174,7 +179,7 @@ fn both(p: &mut Parts<'_>, n: usize) {
     let b = p.baseline;
     let g = GainLanes::splat(b.gains());
     let mut x = ObserverLanes::<L>::default();
-    let mut s = StateLanes::<L>::from_fn(|l| State::from_array([0.1 * l as f64, 0.2, 0.5, -0.3]));
+    let mut s = moving_arms();
     for k in 0..n {
         let (nx, tau) = control_phase(b, &g, &x, k);
         x = black_box(nx);
@@ -298,7 +303,7 @@ fn main() {
         .filter(|isa| isa.is_supported())
         .collect();
     let defaults = scenario_config(true, 3);
-    let alone: [(&str, Part, ScenarioConfig); 6] = [
+    let alone: [(&str, Part, ScenarioConfig); 8] = [
         (
             "RK4 plant step",
             per_instruction_set!(plant_steps),
@@ -329,6 +334,16 @@ fn main() {
             per_instruction_set!(disturbances),
             defaults.clone(),
         ),
+        (
+            "metrics accumulation",
+            per_instruction_set!(metrics),
+            defaults.clone(),
+        ),
+        (
+            "gather + scatter of plant, state and metrics (per step)",
+            per_instruction_set!(gathers),
+            defaults.clone(),
+        ),
     ];
     let in_tick: [(&str, ScenarioConfig); 5] = [
         ("paper reference, no disturbance", scenario_config(false, 0)),
@@ -337,36 +352,39 @@ fn main() {
         ("+ OU", scenario_config(true, 2)),
         ("+ impulses (the defaults)", defaults.clone()),
     ];
-    // Per instruction set: the measured rows, then the account made from them.
-    let column = |isa: InstructionSet| -> (Vec<f64>, [f64; ACCOUNT.len()]) {
-        let mut v = Vec::new();
-        for (_, part, config) in &alone {
-            v.push(time_part(*part, isa, config, rounds));
-        }
-        v.push(time_part(
-            per_instruction_set!(metrics),
-            isa,
-            &defaults,
-            rounds,
-        ));
-        v.push(time_part(
-            per_instruction_set!(gathers),
-            isa,
-            &defaults,
-            rounds,
-        ));
+    // Per instruction set: the measured rows (name, ns), then the account made from them.
+    let column = |isa: InstructionSet| -> (Vec<(String, f64)>, [f64; ACCOUNT.len()]) {
+        let mut rows: Vec<(String, f64)> = alone
+            .iter()
+            .map(|(name, part, config)| {
+                let ns = time_part(*part, isa, config, rounds);
+                (format!("alone: {name}"), ns)
+            })
+            .collect();
         let fused = time_part(per_instruction_set!(both), isa, &defaults, rounds);
-        v.push(fused);
+        rows.push((
+            "alone: observer + law + limiter, then RK4, in one loop".into(),
+            fused,
+        ));
         let tick: Vec<f64> = in_tick
             .iter()
             .map(|(_, config)| time_part(per_instruction_set!(ticks), isa, config, rounds))
             .collect();
-        v.extend(&tick);
+        rows.extend(
+            in_tick
+                .iter()
+                .zip(&tick)
+                .map(|((name, _), &ns)| (format!("tick: {name}"), ns)),
+        );
         let (t100, t1) = (time_env(isa, 100, rounds), time_env(isa, 1, rounds));
         // t(fs) = a + b / fs.
         let b = (t1 - t100) / (1.0 - 0.01);
         let a = t100 - b / 100.0;
-        v.extend([a, b, t100]);
+        rows.extend([
+            ("vec env: block loop per tick (a)".into(), a),
+            ("vec env: per-step work per env-step (b)".into(), b),
+            ("vec env: all in at frame_skip 100 (a + b/100)".into(), t100),
+        ]);
         let account = [
             fused,
             tick[0] - fused,
@@ -378,30 +396,24 @@ fn main() {
             b / 100.0,
             t100,
         ];
-        (v, account)
+        (rows, account)
     };
-    let columns: Vec<(Vec<f64>, [f64; ACCOUNT.len()])> =
-        isas.iter().map(|&isa| column(isa)).collect();
-    let mut names: Vec<String> = alone.iter().map(|r| format!("alone: {}", r.0)).collect();
-    names.push("alone: metrics accumulation".into());
-    names.push("alone: gather + scatter of plant, state and metrics (per step)".into());
-    names.push("alone: observer + law + limiter, then RK4, in one loop".into());
-    names.extend(in_tick.iter().map(|r| format!("tick: {}", r.0)));
-    names.extend([
-        "vec env: block loop per tick (a)".into(),
-        "vec env: per-step work per env-step (b)".into(),
-        "vec env: all in at frame_skip 100 (a + b/100)".into(),
-    ]);
+    let columns: Vec<_> = isas.iter().map(|&isa| column(isa)).collect();
     let header: Vec<&str> = isas.iter().map(|isa| isa.name()).collect();
-    let measured: Vec<Vec<f64>> = (0..names.len())
-        .map(|k| columns.iter().map(|c| c.0[k]).collect())
+    let measured: Vec<(&str, Vec<f64>)> = (0..columns[0].0.len())
+        .map(|k| {
+            let name = columns[0].0[k].0.as_str();
+            (name, columns.iter().map(|c| c.0[k].1).collect())
+        })
         .collect();
-    print_table("ns per lane, measured", &header, &names, &measured);
+    print_table("ns per lane, measured", &header, &measured);
     println!();
-    let rows: Vec<Vec<f64>> = (0..ACCOUNT.len())
-        .map(|k| columns.iter().map(|c| c.1[k]).collect())
+    let account: Vec<(&str, Vec<f64>)> = ACCOUNT
+        .iter()
+        .enumerate()
+        .map(|(k, &name)| (name, columns.iter().map(|c| c.1[k]).collect()))
         .collect();
-    print_table("ns per env-tick, by part", &header, &ACCOUNT, &rows);
+    print_table("ns per env-tick, by part", &header, &account);
 }
 
 /// The rows of the account of a tick at the defaults, which sum to the last:
@@ -419,12 +431,12 @@ const ACCOUNT: [&str; 9] = [
     "all in, at the defaults",
 ];
 
-/// Prints a markdown table of `rows` (one value per instruction set).
-fn print_table<S: AsRef<str>>(title: &str, header: &[&str], names: &[S], rows: &[Vec<f64>]) {
+/// Prints a markdown table of named rows, one value per instruction set.
+fn print_table(title: &str, header: &[&str], rows: &[(&str, Vec<f64>)]) {
     println!("| {title} | {} |", header.join(" | "));
     println!("|---|{}", "---:|".repeat(header.len()));
-    for (name, values) in names.iter().zip(rows) {
+    for (name, values) in rows {
         let cells: Vec<String> = values.iter().map(|v| format!("{v:.1}")).collect();
-        println!("| {} | {} |", name.as_ref(), cells.join(" | "));
+        println!("| {name} | {} |", cells.join(" | "));
     }
 }
