@@ -114,11 +114,17 @@ impl<const L: usize> ObserverLanes<L> {
     /// checked: it accumulates errors of estimates that were.
     #[inline(always)]
     pub fn is_finite(&self) -> hydroarm_numerics::Mask<L> {
-        let mut m = self.xhat1[0].is_finite();
-        for p in [&self.xhat1, &self.xhat2, &self.xhat3] {
-            m = m & p[0].is_finite() & p[1].is_finite();
-        }
-        m
+        self.nan_probe().is_finite()
+    }
+
+    /// Zero in the lanes whose estimates are finite, NaN in the others
+    /// ([`Lanes::nan_probe`]); the integral is not checked, as in [`Self::is_finite`].
+    #[inline(always)]
+    pub fn nan_probe(&self) -> Lanes<L> {
+        let [a, b] = self.xhat1;
+        let [c, d] = self.xhat2;
+        let [e, f] = self.xhat3;
+        Lanes::nan_probe(&[a, b, c, d, e, f])
     }
 
     /// Lanes of `a` where `mask` is set, of `b` elsewhere.

@@ -482,7 +482,8 @@ pub fn tick<const L: usize>(
             record.x3 = x3;
         }
     }
-    let finite = next.is_finite() & xhat.is_finite();
+    // One finiteness test of state and estimates together (Lanes::nan_probe).
+    let finite = (next.nan_probe() + xhat.nan_probe()).is_finite();
     let commit = finite & alive;
     block.state = StateLanes::select(commit, &next, &block.state);
     block.xhat = ObserverLanes::select(commit, &xhat, &block.xhat);

@@ -119,6 +119,19 @@ impl<const L: usize> Lanes<L> {
         Mask(out)
     }
 
+    /// `Σ x·0` over `values`, lane by lane: zero where every value is finite
+    /// and NaN where one is not (`±∞·0` and `NaN·0` are NaN). One
+    /// [`Lanes::is_finite`] of this sum tests a whole state: in the tick it
+    /// costs much less than testing each value and combining their masks.
+    #[inline(always)]
+    pub fn nan_probe(values: &[Lanes<L>]) -> Self {
+        let mut sum = Self::splat(0.0);
+        for v in values {
+            sum = sum + *v * 0.0;
+        }
+        sum
+    }
+
     /// `x` clamped to `[lo, hi]`; NaN stays NaN.
     #[inline(always)]
     pub fn clamp(self, lo: f64, hi: f64) -> Self {
@@ -367,5 +380,17 @@ mod tests {
         assert!(a.clamp(-1.0, 1.0).0[3].is_nan());
         assert_eq!(a.clamp(-1.0, 1.0).0[..3], [1.0, -1.0, 1.0]);
         assert!((!a.gt(b) & b.gt(Lanes::splat(0.0))).0 == [false, true, false, true]);
+    }
+
+    #[test]
+    fn the_nan_probe_is_finite_exactly_where_every_value_is() {
+        let big = f64::MAX;
+        let a = Lanes([big, -0.0, f64::INFINITY, 1.0, 2.0, -big]);
+        let b = Lanes([big, 5e-324, 1.0, f64::NEG_INFINITY, f64::NAN, -big]);
+        let probe = Lanes::nan_probe(&[a, b]);
+        let each = a.is_finite() & b.is_finite();
+        assert_eq!(probe.is_finite().0, each.0);
+        assert_eq!(each.0, [true, true, false, false, false, true]);
+        assert!(Lanes::<6>::nan_probe(&[]).is_finite().all());
     }
 }

@@ -95,10 +95,15 @@ impl<const L: usize> StateLanes<L> {
     /// Whether each lane's state is finite.
     #[inline(always)]
     pub fn is_finite(&self) -> Mask<L> {
-        self.theta[0].is_finite()
-            & self.theta[1].is_finite()
-            & self.theta_dot[0].is_finite()
-            & self.theta_dot[1].is_finite()
+        self.nan_probe().is_finite()
+    }
+
+    /// Zero in the lanes whose state is finite, NaN in the others ([`Lanes::nan_probe`]).
+    #[inline(always)]
+    pub fn nan_probe(&self) -> Lanes<L> {
+        let [a, b] = self.theta;
+        let [c, d] = self.theta_dot;
+        Lanes::nan_probe(&[a, b, c, d])
     }
 
     /// Lanes of `self` where `mask` is set, of `other` elsewhere.
