@@ -110,15 +110,9 @@ impl<const L: usize> ObserverLanes<L> {
         }
     }
 
-    /// Whether each lane's estimates are finite. The integral is not
-    /// checked: it accumulates errors of estimates that were.
-    #[inline(always)]
-    pub fn is_finite(&self) -> hydroarm_numerics::Mask<L> {
-        self.nan_probe().is_finite()
-    }
-
     /// Zero in the lanes whose estimates are finite, NaN in the others
-    /// ([`Lanes::nan_probe`]); the integral is not checked, as in [`Self::is_finite`].
+    /// ([`Lanes::nan_probe`]). The integral is not checked: it accumulates
+    /// errors of estimates that were.
     #[inline(always)]
     pub fn nan_probe(&self) -> Lanes<L> {
         let [a, b] = self.xhat1;
@@ -789,5 +783,26 @@ mod tests {
             assert!((offset[j] + c / p.k2).abs() < 1e-2 * c / p.k2, "{offset}");
         }
         assert_eq!(xhat.xhat3, Vector2::zeros());
+    }
+
+    #[test]
+    fn the_nan_probe_flags_a_lane_with_any_non_finite_estimate_but_not_the_integral() {
+        // Lane 0 stays finite; lane 1 + k has component k (of xhat1..3, joint
+        // by joint) non-finite; the last lane has only a non-finite integral.
+        let mut x = ObserverLanes::<8>::default();
+        for k in 0..6 {
+            let mut state = ObserverState::default();
+            let bad = if k % 2 == 0 { f64::NAN } else { f64::INFINITY };
+            [&mut state.xhat1, &mut state.xhat2, &mut state.xhat3][k / 2][k % 2] = bad;
+            x.set(1 + k, &state);
+        }
+        let mut integral_only = ObserverState::default();
+        integral_only.integral[1] = f64::INFINITY;
+        x.set(7, &integral_only);
+        let finite = x.nan_probe().is_finite().0;
+        assert_eq!(
+            finite,
+            [true, false, false, false, false, false, false, true]
+        );
     }
 }

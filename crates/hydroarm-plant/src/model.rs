@@ -92,12 +92,6 @@ impl<const L: usize> StateLanes<L> {
         }
     }
 
-    /// Whether each lane's state is finite.
-    #[inline(always)]
-    pub fn is_finite(&self) -> Mask<L> {
-        self.nan_probe().is_finite()
-    }
-
     /// Zero in the lanes whose state is finite, NaN in the others ([`Lanes::nan_probe`]).
     #[inline(always)]
     pub fn nan_probe(&self) -> Lanes<L> {
@@ -860,6 +854,23 @@ mod tests {
 #[cfg(test)]
 mod batch_tests {
     use super::*;
+
+    #[test]
+    fn the_nan_probe_flags_a_lane_with_any_non_finite_component() {
+        // Lane 0 finite (at the largest angle), lane 1 + k with component k
+        // of [θ1, θ2, θ̇1, θ̇2] non-finite.
+        let s = StateLanes::<5>::from_fn(|l| {
+            let mut v = [f64::MAX, 0.5, -0.5, 1.0];
+            if l > 0 {
+                v[l - 1] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::NAN][l - 1];
+            }
+            State::from_array(v)
+        });
+        assert_eq!(
+            s.nan_probe().is_finite().0,
+            [true, false, false, false, false]
+        );
+    }
 
     #[test]
     fn a_lane_of_a_batch_steps_like_its_own_plant() {
