@@ -3,6 +3,8 @@
 //!
 //! `CURRENT_JSON` puts the batch in an ocean current, e.g.
 //! `'{"kind": "constant", "speed": [0, 1]}'` (docs/model.md §4.3).
+//! `HYDROARM_INSTRUCTION_SET=baseline|avx2|avx512` runs that instruction set
+//! instead of the fastest one (`auto`).
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
 
@@ -24,10 +26,15 @@ fn main() {
     let current = args.next().map_or_else(Default::default, |s| {
         serde_json::from_str(&s).expect("current")
     });
+    let instruction_set = std::env::var("HYDROARM_INSTRUCTION_SET").map_or_else(
+        |_| Default::default(),
+        |s| serde_json::from_value(serde_json::Value::String(s)).expect("instruction set"),
+    );
     // One thread, as at every earlier commit, so that its ns/tick compare.
     let config = EnvConfig {
         num_threads: 1,
         current,
+        instruction_set,
         ..config
     };
     let mut env = VecEnv::new(config, n).unwrap();
