@@ -244,10 +244,10 @@ def test_vector_env_matches_single_envs(env_id: str) -> None:
 
 @pytest.mark.parametrize("control", ["direct", "residual"])
 def test_thread_count_does_not_change_results(control: str) -> None:
-    # The native batch splits into halves on 8-lane block boundaries while a
+    # The native batch splits into halves on 16-lane block boundaries while a
     # half exceeds ceil(blocks / (4 threads)) blocks: with 2 threads, 34
-    # environments split into 8 + 8 + 8 + 8 + 2 (four full blocks and a tail
-    # stepped as single lanes), one piece per task; a batch of 8 never splits.
+    # environments split into 16 + 16 + 2 (two full blocks and a tail stepped
+    # as single lanes), one piece per task; a batch of 16 never splits.
     n, steps = 34, 60  # past the end of the 50-step episodes: autoreset too
     variant = {
         "control": control,

@@ -47,8 +47,8 @@ def threads(
 def test_large_batches_use_every_core_and_small_calls_one_thread() -> None:
     assert threads({}) == CORES
     assert threads({}, num_envs=16, frame_skip=1) == 1
-    # 24 environments are three blocks of 8: no more than three threads.
-    assert threads({}, num_envs=24, frame_skip=10_000) == min(CORES, 3)
+    # 48 environments are three blocks of 16: no more than three threads.
+    assert threads({}, num_envs=48, frame_skip=10_000) == min(CORES, 3)
 
 
 @pytest.mark.parametrize("name", CAPS)

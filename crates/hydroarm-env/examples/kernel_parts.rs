@@ -7,8 +7,9 @@
 //! `cargo run --release -p hydroarm-env --example kernel_parts -- [rounds]`
 //!
 //! Three kinds of rows, each the best of `rounds` (default 3), in ns per lane:
-//! - each part alone, in a loop over one block of 8 lanes;
-//! - the tick ([`tick`]) of a block of 8 lanes, with the scenario's parts
+//! - each part alone, in a loop over one block of [`BLOCK`] lanes (the
+//!   vector environment's);
+//! - the tick ([`tick`]) of such a block, with the scenario's parts
 //!   added one at a time: each row is what its part adds in context;
 //! - the vector environment's step at `N = 1024`, one thread, at
 //!   `frame_skip` 100 (the defaults, as `profile_vec`) and 1. Its cost per
@@ -17,7 +18,7 @@
 //!   reward) per env-step.
 
 use hydroarm_control::{Baseline, GainLanes, ObserverLanes};
-use hydroarm_env::tick::{tick, Block, Drive, Lane, LoopSettings};
+use hydroarm_env::tick::{tick, Block, Drive, Lane, LoopSettings, BLOCK};
 use hydroarm_env::{
     Buffers, Control, EnvConfig, InstructionSet, MetricsAccumulator, MetricsLanes, RecoveryConfig,
     SampleLanes, VecEnv,
@@ -30,7 +31,7 @@ use hydroarm_scenario::{
 use std::hint::black_box;
 use std::time::Instant;
 
-const L: usize = 8;
+const L: usize = BLOCK;
 /// Iterations of each loop over one block.
 const ITERATIONS: usize = 100_000;
 const DT: f64 = 1e-4;

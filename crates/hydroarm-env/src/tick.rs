@@ -101,8 +101,15 @@ impl<const L: usize> Drive<L> {
     }
 }
 
-/// Lanes of a block in the vector environment: 8 `f64`, one AVX-512 register.
-pub const BLOCK: usize = 8;
+/// Lanes of a block in the vector environment: 16 `f64`, four AVX2 registers
+/// (two AVX-512, eight SSE2 ones). Wider blocks give each dependency
+/// chain of the tick (divisions, square roots, polynomials) more independent
+/// lanes to overlap.
+pub const BLOCK: usize = 16;
+
+/// Lanes of the block that steps a batch's remainder of at most
+/// `HALF_BLOCK` environments.
+pub const HALF_BLOCK: usize = BLOCK / 2;
 
 /// The evolving state of `L` closed loops, one lane each.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -159,9 +159,9 @@ fn values(i: usize) -> Vec<(String, [f64; 2])> {
 
 #[test]
 fn a_batch_of_mixed_parameters_equals_each_environment_run_alone() {
-    // 11 environments: a block of 8 and three single lanes; threads and
-    // instruction sets must not matter either.
-    let n = 11;
+    // 21 environments: a block of 16 and one of 8 with three padding lanes;
+    // threads and instruction sets must not matter either.
+    let n = 21;
     for control in [Control::Gains, Control::GainsResidual, Control::Residual] {
         for (threads, isa) in [(1, InstructionSet::Auto), (2, InstructionSet::Baseline)] {
             let mut batch = VecEnv::new(

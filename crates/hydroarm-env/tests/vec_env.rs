@@ -50,7 +50,7 @@ fn varied(control: Control) -> EnvConfig {
 
 #[test]
 fn thread_count_does_not_change_a_bit() {
-    // 42 environments: five blocks of 8 and two single lanes, split unevenly.
+    // 34 environments: two blocks of 16 and two single lanes, split unevenly.
     for control in [Control::Direct, Control::Residual] {
         let run = |num_threads| {
             rollout(
@@ -58,7 +58,7 @@ fn thread_count_does_not_change_a_bit() {
                     num_threads,
                     ..varied(control)
                 },
-                42,
+                34,
                 25,
                 3,
             )
@@ -71,7 +71,7 @@ fn thread_count_does_not_change_a_bit() {
 
 #[test]
 fn every_instruction_set_gives_the_same_bits() {
-    // 11 environments: a full block and a padded one.
+    // 21 environments: a block of 16 and a padded block of 8.
     let supported: Vec<InstructionSet> = InstructionSet::ALL
         .into_iter()
         .filter(|isa| isa.is_supported())
@@ -84,7 +84,7 @@ fn every_instruction_set_gives_the_same_bits() {
                     instruction_set,
                     ..varied(control)
                 },
-                11,
+                21,
                 25,
                 5,
             )

@@ -49,7 +49,7 @@ use crate::error::{EnvError, Result};
 use crate::metrics::Metrics;
 use crate::recovery::RecoveryRule;
 use crate::schedule::{ControllerRanges, NamedValues, Schedule};
-use crate::tick::{LoopSettings, BLOCK};
+use crate::tick::{LoopSettings, BLOCK, HALF_BLOCK};
 use batch::{run_split, Batch, Init, Parts, Slots};
 use block::{step_block, NARROW_MAX};
 use reset::{fresh_outputs, reset_one};
@@ -509,10 +509,14 @@ impl VecEnv {
         self.run(out, |shared, slots| {
             for start in (0..slots.len()).step_by(BLOCK) {
                 let n = BLOCK.min(slots.len() - start);
-                if n > NARROW_MAX {
+                // A remainder runs in the narrowest block that holds it: a
+                // nearly empty block costs more than its lanes in a narrower
+                // one, or one at a time.
+                if n > HALF_BLOCK {
                     step_block::<BLOCK>(shared, slots, start, n);
+                } else if n > NARROW_MAX {
+                    step_block::<HALF_BLOCK>(shared, slots, start, n);
                 } else {
-                    // A nearly empty block costs more than its lanes one at a time.
                     for i in start..start + n {
                         step_block::<1>(shared, slots, i, 1);
                     }

@@ -57,7 +57,7 @@ pub(super) fn automatic(num_envs: usize, frame_skip: usize) -> usize {
 
 #[cfg(test)]
 mod tests {
-    use super::choose;
+    use super::{choose, BLOCK};
 
     #[test]
     fn small_work_stays_on_one_thread_and_large_work_uses_the_cores() {
@@ -75,8 +75,9 @@ mod tests {
         // OMP_NUM_THREADS=1 (a one-CPU Ray trial) keeps one thread.
         assert_eq!(choose(4096, 10, 2, &[None, Some(1)]), 1);
         assert_eq!(choose(4096, 10, 8, &[Some(3), Some(5)]), 3);
-        // 24 environments are 3 blocks: at most 3 threads.
-        assert_eq!(choose(24, 1000, 8, &[]), 3);
+        // Three blocks of environments: at most 3 threads.
+        assert_eq!(choose(3 * BLOCK, 1000, 8, &[]), 3);
+        assert_eq!(choose(2 * BLOCK + 1, 1000, 8, &[]), 3);
         assert_eq!(choose(1, 1000, 8, &[]), 1);
     }
 }
