@@ -159,9 +159,10 @@ fn values(i: usize) -> Vec<(String, [f64; 2])> {
 
 #[test]
 fn a_batch_of_mixed_parameters_equals_each_environment_run_alone() {
-    // 21 environments: a block of 16 and one of 8 with three padding lanes;
-    // threads and instruction sets must not matter either.
-    let n = 21;
+    // 26 environments: a block of 16, a full block of 8 and two single
+    // lanes, so every path of the step sees mixed parameters; threads and
+    // instruction sets must not matter either.
+    let n = 26;
     for control in [Control::Gains, Control::GainsResidual, Control::Residual] {
         for (threads, isa) in [(1, InstructionSet::Auto), (2, InstructionSet::Baseline)] {
             let mut batch = VecEnv::new(
@@ -177,7 +178,7 @@ fn a_batch_of_mixed_parameters_equals_each_environment_run_alone() {
             batch.set_controllers(&entries).unwrap();
             let rows = rollout(&mut batch, 30, 100, wiggle);
             let (d, r) = (batch.obs_dim(), 4);
-            for i in [0, 3, 7, 8, 10] {
+            for i in [0, 3, 15, 16, 23, 24, 25] {
                 let mut alone = VecEnv::new(config(control), 1).unwrap();
                 alone.set_controller_values(0, &values(i)).unwrap();
                 let own = rollout(&mut alone, 30, 100 + i as u64, |k, _, c| wiggle(k, i, c));

@@ -71,7 +71,7 @@ fn thread_count_does_not_change_a_bit() {
 
 #[test]
 fn every_instruction_set_gives_the_same_bits() {
-    // 21 environments: a block of 16 and a padded block of 8.
+    // 26 environments: a block of 16, a block of 8 and two single lanes.
     let supported: Vec<InstructionSet> = InstructionSet::ALL
         .into_iter()
         .filter(|isa| isa.is_supported())
@@ -84,7 +84,7 @@ fn every_instruction_set_gives_the_same_bits() {
                     instruction_set,
                     ..varied(control)
                 },
-                21,
+                26,
                 25,
                 5,
             )
