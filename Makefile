@@ -72,8 +72,11 @@ $(NATIVE): $(RUN_STAMP) $(RUST_SOURCES) pyproject.toml
 run: develop
 	$(VENV)/bin/hydroarm evaluate
 
+# The examples (profilers and table printers, slow to build unoptimised) are
+# type-checked by clippy --all-targets, not built again here.
 test: $(VENV_STAMP) lint
-	cargo test --workspace
+	cargo test --workspace --lib --bins --tests
+	cargo test --workspace --doc
 	$(VENV)/bin/pytest
 
 lint: $(VENV_STAMP) develop
