@@ -18,7 +18,7 @@
 //!   reward) per env-step.
 
 use hydroarm_control::{Baseline, GainLanes, ObserverLanes};
-use hydroarm_env::tick::{tick, Block, Drive, Lane, LoopSettings, BLOCK};
+use hydroarm_env::tick::{tick, Block, BlockRecord, Drive, Lane, LoopSettings, BLOCK};
 use hydroarm_env::{
     Buffers, Control, EnvConfig, InstructionSet, MetricsAccumulator, MetricsLanes, RecoveryConfig,
     SampleLanes, VecEnv,
@@ -26,7 +26,8 @@ use hydroarm_env::{
 use hydroarm_numerics::{Lanes, Mask};
 use hydroarm_plant::{Model, Plant, PlantParams, State, StateLanes};
 use hydroarm_scenario::{
-    stream_rng, DisturbanceConfig, ReferenceConfig, Scenario, ScenarioConfig, ScenarioRng,
+    stream_rng, DisturbanceConfig, ReferenceConfig, ReferenceLanes, Scenario, ScenarioConfig,
+    ScenarioRng,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -138,18 +139,23 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
     let mut block = Block::<L>::default();
     let drive = Drive::baseline();
     let gains = GainLanes::splat(p.baseline.gains());
+    let mut record = BlockRecord::default();
+    let mut references = ReferenceLanes::new(&p.scenarios);
     for _ in 0..n {
-        black_box(tick(
+        tick(
             p.settings,
             p.baseline,
             &gains,
             p.model,
             &mut p.scenarios,
+            &mut references,
             &mut p.rngs,
             &drive,
             Mask::splat(true),
             &mut block,
-        ));
+            &mut record,
+        );
+        black_box(&record);
     }
 }
 

@@ -8,7 +8,7 @@
 use hydroarm_control::{Baseline, BaselineConfig, GainLanes};
 use hydroarm_numerics::Mask;
 use hydroarm_plant::{Plant, PlantParams, State};
-use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig};
+use hydroarm_scenario::{stream_rng, ReferenceLanes, Scenario, ScenarioConfig};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -16,7 +16,8 @@ use crate::error::{check, invalid, Result};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::recovery::RecoveryConfig;
 use crate::tick::{
-    check_loop_fields, final_record, tick, Block, Drive, Lane, LoopSettings, TickRecord,
+    check_loop_fields, final_record, tick, Block, BlockRecord, Drive, Lane, LoopSettings,
+    TickRecord,
 };
 
 /// One closed-loop run.
@@ -279,17 +280,21 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     let values: Vec<(String, [f64; 2])> = config.controller.clone().into_iter().collect();
     let gains = crate::schedule::with_values(baseline.gains(), &baseline, &values, "controller")?;
     let gains = GainLanes::splat(&gains);
+    let mut record = BlockRecord::default();
+    let mut references = ReferenceLanes::new(std::slice::from_ref(&scenario));
     for _ in 0..ticks {
-        let record = tick(
+        tick(
             &settings,
             &baseline,
             &gains,
             &model,
             std::slice::from_mut(&mut scenario),
+            &mut references,
             std::slice::from_mut(&mut rng),
             &drive,
             Mask::splat(true),
             &mut block,
+            &mut record,
         );
         traces.push(&record.lane(0));
         if !record.finite.0[0] {

@@ -22,7 +22,7 @@
 use hydroarm_control::{Baseline, CommandLanes, GainLanes, ObserverLanes, ObserverState};
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::{Current, Flow, Model, State, StateLanes};
-use hydroarm_scenario::{CurrentSignal, RefSample, Scenario, ScenarioRng};
+use hydroarm_scenario::{CurrentSignal, RefSample, ReferenceLanes, Scenario, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -294,6 +294,28 @@ pub struct BlockRecord<const L: usize> {
     pub onsets: [u32; L],
 }
 
+impl<const L: usize> Default for BlockRecord<L> {
+    /// Zeros everywhere, every lane finite.
+    fn default() -> Self {
+        let zero = [Lanes::splat(0.0); 2];
+        Self {
+            t: Lanes::splat(0.0),
+            state: StateLanes::default(),
+            y: zero,
+            reference: [zero; 3],
+            xhat: ObserverLanes::default(),
+            x3: zero,
+            d: zero,
+            flow: Flow::default(),
+            tau_w_baseline: zero,
+            tau_w: zero,
+            tau: zero,
+            finite: Mask::splat(true),
+            onsets: [0; L],
+        }
+    }
+}
+
 /// Writes a current's sample into lane `l`.
 #[inline(always)]
 fn set_flow<const L: usize>(
@@ -355,41 +377,40 @@ impl<const L: usize> BlockRecord<L> {
     }
 }
 
-/// Steps 1–3 of the tick for the lanes in `alive` (the others see zeros):
+/// Steps 1–3 of the tick for the lanes in `alive`, written into `record`:
 /// sample the scenario, observer right-hand side, law, drive and limiter.
+/// The scenario fields of the other lanes keep what they held (their
+/// commands are computed and never applied).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn control<const L: usize>(
     settings: &LoopSettings,
     baseline: &Baseline,
     gains: &GainLanes<L>,
     scenarios: &mut [Scenario],
+    references: &mut ReferenceLanes<L>,
     drive: &Drive<L>,
     alive: Mask<L>,
     block: &Block<L>,
-) -> (BlockRecord<L>, CommandLanes<L>) {
+    record: &mut BlockRecord<L>,
+) -> CommandLanes<L> {
     let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
-    let mut reference = [[Lanes::splat(0.0); 2]; 3];
-    let mut d = [Lanes::splat(0.0); 2];
-    let mut flow = Flow::default();
-    let mut onsets = [0; L];
+    references.sample(scenarios, t, alive, &mut record.reference);
     for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
         if !alive.0[l] {
             continue;
         }
-        let r = scenario.sample_reference(t.0[l]);
         let dl = scenario.sample_disturbance(t.0[l]);
-        onsets[l] = scenario.impulse_onsets(previous_tick_time(block.tick[l], settings), t.0[l]);
+        record.onsets[l] =
+            scenario.impulse_onsets(previous_tick_time(block.tick[l], settings), t.0[l]);
         for j in 0..2 {
-            reference[0][j].0[l] = r.theta_d[j];
-            reference[1][j].0[l] = r.theta_d_dot[j];
-            reference[2][j].0[l] = r.theta_d_ddot[j];
-            d[j].0[l] = dl[j];
+            record.d[j].0[l] = dl[j];
         }
         if settings.current {
-            set_flow(&mut flow, l, scenario.sample_current(t.0[l]));
+            set_flow(&mut record.flow, l, scenario.sample_current(t.0[l]));
         }
     }
-    let command = baseline.command_lanes(gains, &block.xhat, &block.y, &reference);
+    let command = baseline.command_lanes(gains, &block.xhat, &block.y, &record.reference);
     let tau_w = match drive.mode {
         DriveMode::Baseline => command.tau_w,
         DriveMode::Residual => [
@@ -398,23 +419,14 @@ fn control<const L: usize>(
         ],
         DriveMode::Direct => drive.torque,
     };
-    let tau = baseline.limit_lanes(gains, &tau_w, t);
-    let record = BlockRecord {
-        t,
-        state: block.state,
-        y: block.y,
-        reference,
-        xhat: block.xhat,
-        x3: [Lanes::splat(0.0); 2],
-        d,
-        flow,
-        tau_w_baseline: command.tau_w,
-        tau_w,
-        tau,
-        finite: Mask::splat(true),
-        onsets,
-    };
-    (record, command)
+    record.tau = baseline.limit_lanes(gains, &tau_w, t);
+    record.t = t;
+    record.state = block.state;
+    record.y = block.y;
+    record.xhat = block.xhat;
+    record.tau_w_baseline = command.tau_w;
+    record.tau_w = tau_w;
+    command
 }
 
 /// `t_{k−1}` for tick `k`, `−∞` for tick 0: the events of `(t_{k−1}, t_k]`
@@ -430,7 +442,13 @@ fn previous_tick_time(tick: u64, settings: &LoopSettings) -> f64 {
 /// One full control tick of the lanes in `alive`; advances each of them by
 /// `dt_ctrl`. `scenarios[l]`, `rngs[l]` and lane `l` of `gains` (the
 /// controller's parameters) belong to lane `l`; lanes past their end must
-/// not be alive. Lanes not alive are left as they are.
+/// not be alive. Lanes not alive are left as they are. `references` holds
+/// the references of `scenarios` in lanes across the ticks of a run
+/// (`ReferenceLanes::new(scenarios)` before the first).
+///
+/// What the tick saw is written into `record`, which the ticks of a run
+/// share (so that it is neither zeroed nor copied each tick); its lanes not
+/// alive keep what they held.
 ///
 /// If a lane's plant or observer state stops being finite, the lane keeps
 /// its last finite state and its record says so through
@@ -443,12 +461,16 @@ pub fn tick<const L: usize>(
     gains: &GainLanes<L>,
     model: &Model<L>,
     scenarios: &mut [Scenario],
+    references: &mut ReferenceLanes<L>,
     rngs: &mut [ScenarioRng],
     drive: &Drive<L>,
     alive: Mask<L>,
     block: &mut Block<L>,
-) -> BlockRecord<L> {
-    let (mut record, command) = control(settings, baseline, gains, scenarios, drive, alive, block);
+    record: &mut BlockRecord<L>,
+) {
+    let command = control(
+        settings, baseline, gains, scenarios, references, drive, alive, block, record,
+    );
     let tau = record.tau;
     let xhat = baseline.observe_lanes(gains, &block.xhat, &command, &tau, settings.dt_ctrl);
     let h = settings.dt_ctrl / settings.n_sub as f64;
@@ -515,7 +537,6 @@ pub fn tick<const L: usize>(
         };
         block.y[j] = alive.select(y, block.y[j]);
     }
-    record
 }
 
 /// The record of a tick at which the loop only measures and commands (the
@@ -529,14 +550,18 @@ pub fn final_record(
     drive: &Drive<1>,
     block: &Block<1>,
 ) -> TickRecord {
-    let (record, _) = control(
+    let mut record = BlockRecord::default();
+    let scenarios = std::slice::from_mut(scenario);
+    control(
         settings,
         baseline,
         gains,
-        std::slice::from_mut(scenario),
+        scenarios,
+        &mut ReferenceLanes::new(scenarios),
         drive,
         Mask::splat(true),
         block,
+        &mut record,
     );
     let x3 = if settings.current {
         model.lumped_disturbance_in(&record.state, &record.d, &record.flow)

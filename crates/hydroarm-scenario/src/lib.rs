@@ -29,6 +29,7 @@
 mod current;
 mod disturbance;
 mod error;
+mod lanes;
 mod quintic;
 mod range;
 mod reference;
@@ -45,6 +46,7 @@ pub use disturbance::{
     OrnsteinUhlenbeckConfig, SinesConfig,
 };
 pub use error::{Result, ScenarioError};
+pub use lanes::{ReferenceLanes, SplineLanes};
 pub use nalgebra::Vector2;
 pub use quintic::QuinticSpline;
 pub use range::UniformRange;

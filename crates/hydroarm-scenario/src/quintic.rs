@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector2;
 
-use crate::sample::RefSample;
+use crate::lanes::Piece;
 
 /// Power coefficients (local time) of the quintic Hermite segment from
 /// `(p0, v0, a0)` to `(p1, v1, a1)` over `duration > 0`.
@@ -250,26 +250,23 @@ impl QuinticSpline {
         i
     }
 
-    /// `θd`, `θ̇d`, `θ̈d` at `t`: exact polynomial derivatives.
+    /// The piece that holds `t`: the rest at the first way-point for
+    /// `t ≤ 0` (and NaN), the segment that holds `t`, or the rest at the last
+    /// way-point from the end on. [`QuinticSpline::sample`] evaluates it.
     #[inline]
-    pub fn sample(&self, t: f64) -> RefSample {
-        if t.is_nan() || t <= 0.0 || self.starts.is_empty() {
-            return RefSample::at_rest(self.first);
+    pub(crate) fn piece(&self, t: f64) -> Piece {
+        let (first, last) = ([self.first[0], self.first[1]], [self.last[0], self.last[1]]);
+        if self.starts.is_empty() {
+            return Piece::rest(first, f64::NEG_INFINITY, f64::INFINITY);
+        }
+        if t.is_nan() || t <= 0.0 {
+            return Piece::rest(first, f64::NEG_INFINITY, f64::from_bits(1));
         }
         if t >= self.end {
-            return RefSample::at_rest(self.last);
+            return Piece::rest(last, self.end, f64::INFINITY);
         }
         let i = self.locate(t);
-        let u = t - self.starts[i];
-        let mut out = RefSample::at_rest(Vector2::zeros());
-        for (j, c) in self.coeffs[i].iter().enumerate() {
-            out.theta_d[j] = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
-            out.theta_d_dot[j] =
-                c[1] + u * (2.0 * c[2] + u * (3.0 * c[3] + u * (4.0 * c[4] + u * 5.0 * c[5])));
-            out.theta_d_ddot[j] =
-                2.0 * c[2] + u * (6.0 * c[3] + u * (12.0 * c[4] + u * 20.0 * c[5]));
-        }
-        out
+        Piece::segment(&self.starts, self.end, i, self.coeffs[i])
     }
 }
 
@@ -382,5 +379,60 @@ mod tests {
         assert_eq!(s.sample(10.0).theta_d, Vector2::new(0.0, 0.0));
         assert_eq!(s.sample(10.0).theta_d_dot, Vector2::zeros());
         assert_eq!(s.knots().count(), 5);
+    }
+
+    /// The sample as the spline gave it before it was evaluated by pieces:
+    /// Horner's rule on the segment that holds `t`.
+    fn direct(s: &QuinticSpline, t: f64) -> [[f64; 2]; 3] {
+        let rest = |p: Vector2<f64>| [[p[0], p[1]], [0.0; 2], [0.0; 2]];
+        if t.is_nan() || t <= 0.0 || s.starts.is_empty() {
+            return rest(s.first);
+        }
+        if t >= s.end {
+            return rest(s.last);
+        }
+        let i = s.starts.partition_point(|&x| x <= t) - 1;
+        let u = t - s.starts[i];
+        let mut out = [[0.0; 2]; 3];
+        for (j, c) in s.coeffs[i].iter().enumerate() {
+            out[0][j] = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
+            out[1][j] =
+                c[1] + u * (2.0 * c[2] + u * (3.0 * c[3] + u * (4.0 * c[4] + u * 5.0 * c[5])));
+            out[2][j] = 2.0 * c[2] + u * (6.0 * c[3] + u * (12.0 * c[4] + u * 20.0 * c[5]));
+        }
+        out
+    }
+
+    #[test]
+    fn sample_by_pieces_gives_the_bits_of_horner_on_the_segment() {
+        let mut b = SplineBuilder::new(Vector2::new(-0.3, 1.0));
+        let knots = [-0.3, 0.5, -0.5, 0.25, 0.9];
+        for (k, w) in knots.windows(2).enumerate() {
+            let c = hermite(w[0], 0.2, -1.0, w[1], -0.4, 0.5, 0.7 + 0.1 * k as f64);
+            b.push(
+                0.7 + 0.1 * k as f64,
+                [c, hermite(w[1], 0.0, 0.0, w[0], 0.0, 0.0, 0.7)],
+            );
+        }
+        let s = b.finish(Vector2::new(0.9, -0.3));
+        let mut times: Vec<f64> = (-20..400).map(|k| f64::from(k) * 0.0107).collect();
+        times.extend(s.knots());
+        times.extend(s.knots().map(|k| k - 1e-12));
+        times.extend([f64::NAN, 0.0, -0.0, f64::INFINITY, 1e300]);
+        for t in times {
+            let got = s.sample(t);
+            let want = direct(&s, t);
+            let bits = |v: Vector2<f64>| [v[0].to_bits(), v[1].to_bits()];
+            let want_bits = want.map(|x| [x[0].to_bits(), x[1].to_bits()]);
+            assert_eq!(
+                [
+                    bits(got.theta_d),
+                    bits(got.theta_d_dot),
+                    bits(got.theta_d_ddot)
+                ],
+                want_bits,
+                "t = {t}"
+            );
+        }
     }
 }

@@ -5,7 +5,7 @@
 use hydroarm_control::GainLanes;
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::Model;
-use hydroarm_scenario::{Scenario, ScenarioRng};
+use hydroarm_scenario::{ReferenceLanes, Scenario, ScenarioRng};
 
 use super::batch::Slots;
 use super::finish::{finish_step, Divergence, StepTotals};
@@ -14,7 +14,7 @@ use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
 use crate::metrics::{MetricsAccumulator, MetricsLanes};
-use crate::tick::{tick, Block, Drive, DriveMode};
+use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode};
 
 /// Environments at the end of a batch up to which single lanes are stepped
 /// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
@@ -210,20 +210,24 @@ impl<const W: usize> Frames<'_, W> {
         let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
         let mut acc = MetricsLanes::<W>::gather(metrics);
+        let mut record = BlockRecord::default();
+        let mut references = ReferenceLanes::new(scenarios);
         for _ in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
             }
-            let record = tick(
+            tick(
                 &shared.settings,
                 &shared.baseline,
                 self.gains,
                 self.model,
                 scenarios,
+                &mut references,
                 rngs,
                 self.drive,
                 alive,
                 block,
+                &mut record,
             );
             let sample = record.samples();
             acc.add(&sample, dt, &shared.recovery, alive);
