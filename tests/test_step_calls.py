@@ -72,10 +72,13 @@ def test_step_vector_infos_mask_the_environments_only_reset() -> None:
         assert list(infos["diverged"]) == [DIVERGED[c] for c in buffers["diverged"]]
         assert infos["diverged"].dtype == np.array(DIVERGED).dtype
         mask = infos["_diverged"]
-        assert np.array_equal(mask, ~waiting)
-        for name in REWARD_TERMS:
-            assert np.array_equal(infos[f"_{name}"], mask)
-            assert not np.shares_memory(infos[f"_{name}"], mask)
+        assert np.array_equal(mask, ~waiting) and mask.dtype == np.bool_
+        # One read-only mask for every key, which nothing can change in place.
+        assert all(infos[f"_{name}"] is mask for name in REWARD_TERMS)
+        assert not mask.flags.writeable and not infos["diverged"].flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            mask[0] = not mask[0]
+        assert not any(np.shares_memory(mask, b) for b in env.buffers().values())
         for array in (obs, rewards, terminated, truncated):
             assert not any(np.shares_memory(array, b) for b in env.buffers().values())
         masks.append(mask)
@@ -83,6 +86,12 @@ def test_step_vector_infos_mask_the_environments_only_reset() -> None:
     # Some steps only reset some environments: the masks differ between them.
     assert any(m.any() and not m.all() for m in masks)
     assert any(not m.any() for m in masks)
+    # The steps of every environment share one all-true mask; the others have their own.
+    full = [m for m in masks if m.all()]
+    assert len(full) > 1 and all(m is full[0] for m in full)
+    partial = [m for m in masks if not m.all()]
+    assert len({id(m) for m in partial}) == len(partial)
+    assert all(np.array_equal(m, [True, True, True]) for m in masks if m is full[0])
 
 
 def test_a_diverged_environment_is_named_in_the_vector_infos() -> None:
@@ -93,6 +102,9 @@ def test_a_diverged_environment_is_named_in_the_vector_infos() -> None:
         if terminated.any():
             break
     assert terminated.all() and list(infos["diverged"]) == ["max_error"] * 2
+    # The array of names is this step's; the shared one of "" was not changed.
+    _, _, _, _, after, _, _ = env.step_vector(np.zeros((2, 2)))
+    assert list(after["diverged"]) == ["", ""] and not after["_diverged"].any()
 
 
 def test_step_single_needs_a_batch_of_one_and_checks_the_action() -> None:

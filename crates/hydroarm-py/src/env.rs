@@ -237,7 +237,7 @@ macro_rules! py_vec_env {
                 Self {
                     $($name: PyArrayDyn::<$ty>::zeros(py, shape(($width)(d), $matrix), false).unbind(),)*
                     actions: Vec::with_capacity(n * env.action_dim()),
-                    info_keys: InfoKeys::new(py),
+                    info_keys: InfoKeys::new(py, n),
                     env,
                     config,
                 }
@@ -335,33 +335,52 @@ const REWARD_TERM_NAMES: [&str; REWARD_TERMS] = [
     "power",
 ];
 
-/// The keys of the vector infos, as Python strings, and the `diverged`
-/// entries by code, made once per batch.
+/// The keys of the vector infos, as Python strings, the `diverged` entries
+/// by code, and the read-only arrays of the common step, made once per batch.
 struct InfoKeys {
     terms: [Py<PyString>; REWARD_TERMS],
     term_masks: [Py<PyString>; REWARD_TERMS],
     diverged: Py<PyString>,
     diverged_mask: Py<PyString>,
     divergence_names: [DivergenceName; DIVERGENCE_NAMES.len()],
+    /// Every `_` mask when every environment stepped: `true` everywhere.
+    all_stepped: Py<PyArray1<bool>>,
+    /// `diverged` when no environment diverged: `""` everywhere.
+    none_diverged: Py<PyArray1<DivergenceName>>,
+}
+
+/// Makes `array` read-only, as `ndarray.setflags(write=False)` does.
+fn read_only<'py, T: numpy::Element>(array: Bound<'py, PyArray1<T>>) -> Bound<'py, PyArray1<T>> {
+    // SAFETY: `array` is a valid array object; clearing its WRITEABLE flag is
+    // numpy's `PyArray_CLEARFLAGS`, and later writes through numpy (or
+    // `readwrite`) are then refused instead of aliasing the shared array.
+    unsafe { (*array.as_array_ptr()).fields.flags &= !numpy::npyffi::NPY_ARRAY_WRITEABLE };
+    array
 }
 
 impl InfoKeys {
-    fn new(py: Python<'_>) -> Self {
+    fn new(py: Python<'_>, num_envs: usize) -> Self {
         let key = |name: &str| PyString::intern(py, name).unbind();
+        let none = divergence_name(DIVERGENCE_NAMES[0]);
         Self {
+            all_stepped: read_only(PyArray1::from_vec(py, vec![true; num_envs])).unbind(),
+            none_diverged: read_only(PyArray1::from_vec(py, vec![none; num_envs])).unbind(),
             terms: REWARD_TERM_NAMES.map(key),
             term_masks: REWARD_TERM_NAMES.map(|name| key(&format!("_{name}"))),
             diverged: key("diverged"),
             diverged_mask: key("_diverged"),
-            divergence_names: DIVERGENCE_NAMES.map(|name| {
-                let mut out = [0; DIVERGENCE_NAME_LEN];
-                for (slot, c) in out.iter_mut().zip(name.chars()) {
-                    *slot = u32::from(c);
-                }
-                PyFixedUnicode(out)
-            }),
+            divergence_names: DIVERGENCE_NAMES.map(divergence_name),
         }
     }
+}
+
+/// `name` as an entry of the `diverged` info array.
+fn divergence_name(name: &str) -> DivergenceName {
+    let mut out = [0; DIVERGENCE_NAME_LEN];
+    for (slot, c) in out.iter_mut().zip(name.chars()) {
+        *slot = u32::from(c);
+    }
+    PyFixedUnicode(out)
 }
 
 /// `info["diverged"]` by [`Divergence`] code.
@@ -513,8 +532,10 @@ impl PyVecEnv {
     /// vector form: `(obs, rewards, terminated, truncated, infos, ended,
     /// any_ended)`. `infos` holds every reward term and `diverged` (its
     /// `DIVERGENCE_NAMES` entry), each with its `_` mask: the environments
-    /// stepped, i.e. not only reset by this call. `ended` is `terminated |
-    /// truncated`. The output arrays are written as by `step`.
+    /// stepped, i.e. not only reset by this call. The masks are one read-only
+    /// array, the batch's own while every environment steps; so is
+    /// `diverged` while none diverges. `ended` is `terminated | truncated`.
+    /// The output arrays are written as by `step`.
     fn step_vector<'py>(
         slf: &Bound<'py, Self>,
         actions: &Bound<'py, PyAny>,
@@ -535,8 +556,15 @@ impl PyVecEnv {
         let any_ended = ended.contains(&true);
         let infos = PyDict::new(py);
         let keys = &this.info_keys;
+        // One read-only mask for every key: the shared one when every
+        // environment stepped (the common case), else this step's.
+        let mask = if stepped.iter().all(|&s| s) {
+            keys.all_stepped.bind(py).clone()
+        } else {
+            read_only(PyArray1::from_vec(py, stepped))
+        };
         let terms = output(&this.reward_terms, py, "reward_terms")?;
-        for (k, (name, mask)) in keys.terms.iter().zip(&keys.term_masks).enumerate() {
+        for (k, (name, mask_name)) in keys.terms.iter().zip(&keys.term_masks).enumerate() {
             let column: Vec<f64> = terms
                 .iter()
                 .skip(k)
@@ -544,18 +572,29 @@ impl PyVecEnv {
                 .copied()
                 .collect();
             infos.set_item(name.bind(py), PyArray1::from_vec(py, column))?;
-            infos.set_item(mask.bind(py), PyArray1::from_slice(py, &stepped))?;
+            infos.set_item(mask_name.bind(py), &mask)?;
         }
-        let names: Vec<DivergenceName> = output(&this.diverged, py, "diverged")?
-            .iter()
-            .map(|&code| keys.divergence_names[usize::from(code)])
-            .collect();
-        infos.set_item(keys.diverged.bind(py), PyArray1::from_vec(py, names))?;
-        infos.set_item(keys.diverged_mask.bind(py), PyArray1::from_vec(py, stepped))?;
+        let codes = output(&this.diverged, py, "diverged")?;
+        if codes.iter().all(|&code| code == 0) {
+            infos.set_item(keys.diverged.bind(py), keys.none_diverged.bind(py))?;
+        } else {
+            let names: Vec<DivergenceName> = codes
+                .iter()
+                .map(|&code| keys.divergence_names[usize::from(code)])
+                .collect();
+            infos.set_item(keys.diverged.bind(py), PyArray1::from_vec(py, names))?;
+        }
+        infos.set_item(keys.diverged_mask.bind(py), &mask)?;
+        let obs_dim = this.env.obs_dim();
         let obs = output(&this.obs, py, "obs")?;
-        let obs = PyArray1::from_slice(py, obs).reshape([n, this.env.obs_dim()])?;
+        // SAFETY: the new array is filled before it is returned.
+        let obs_array = unsafe { PyArray2::<f32>::new(py, [n, obs_dim], false) };
+        // SAFETY: nothing else refers to the array yet.
+        unsafe { obs_array.as_slice_mut() }
+            .map_err(|e| buffer_error("obs", e))?
+            .copy_from_slice(obs);
         Ok((
-            obs,
+            obs_array,
             PyArray1::from_slice(py, output(&this.rewards, py, "rewards")?),
             PyArray1::from_slice(py, terminated),
             PyArray1::from_slice(py, truncated),

@@ -42,6 +42,11 @@ from hydroarm.envs.render import Geometry, HumanViewer, render_frame, tile
 
 __all__ = ["TrackingVectorEnv", "parse_autoreset_mode"]
 
+# The modes as module constants: looking a member up on the enum class costs
+# about as much as the rest of a step's Python code.
+_SAME_STEP = AutoresetMode.SAME_STEP
+_NEXT_STEP = AutoresetMode.NEXT_STEP
+
 _AUTORESET_NATIVE = {
     AutoresetMode.NEXT_STEP: "next_step",
     AutoresetMode.SAME_STEP: "same_step",
@@ -94,6 +99,9 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     ``SAME_STEP`` those whose episode ended: theirs is in ``final_info``), and
     ``"episode_metrics"`` (a dict of ``(num_envs, 2)`` float64 arrays, one per
     metric of :class:`TrackingEnv`, with their own masks) when an episode ended.
+    The masks of the reward terms and of ``"diverged"`` are one read-only array
+    (shared from step to step while every environment steps, as is
+    ``"diverged"`` while none diverges): copy one before changing it.
 
     ## Seeding
 
@@ -316,16 +324,16 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         dict[str, Any],
     ]:
         """Steps every environment; see the class docstring for autoreset and infos."""
-        native, out = self._native, self._outputs
+        native, out, mode = self._native, self._outputs, self.autoreset_mode
         if type(actions) is not np.ndarray or actions.dtype.kind not in "biuf":
             actions = check_actions(actions, self._action_shape)
-        if self.autoreset_mode != AutoresetMode.SAME_STEP:
+        if mode is not _SAME_STEP:
             # The arrays and infos come new from the native step, with the
             # masks of the environments it stepped (not only reset).
             obs, rewards, terminated, truncated, infos, ended, any_ended = native.step_vector(
                 actions
             )
-            if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            if mode is _NEXT_STEP:
                 self._autoreset = ended
             if any_ended:
                 infos["episode_metrics"] = self._episode_metrics(ended)
@@ -358,11 +366,14 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
     def _step_info(self, mask: NDArray[np.bool_]) -> dict[str, Any]:
         terms = self._outputs.reward_terms
         info: dict[str, Any] = {}
+        # One read-only mask for every key, as the native step gives.
+        mask = mask.copy()
+        mask.flags.writeable = False
         for k, name in enumerate(REWARD_TERMS):
             info[name] = terms[:, k].copy()
-            info[f"_{name}"] = mask.copy()
+            info[f"_{name}"] = mask
         info["diverged"] = _DIVERGED_ARRAY[self._outputs.diverged]
-        info["_diverged"] = mask.copy()
+        info["_diverged"] = mask
         return info
 
     def _episode_metrics(self, ended: NDArray[np.bool_]) -> dict[str, Any]:
