@@ -9,11 +9,10 @@ use hydroarm_numerics::{Lanes, Mask, Pair};
 
 use crate::quintic::QuinticSpline;
 use crate::reference::Reference;
-use crate::sample::RefSample;
 use crate::scenario::Scenario;
 
 /// The least positive `f64`: a piece that starts at it holds every `t > 0`.
-const ABOVE_ZERO: f64 = f64::from_bits(1);
+pub(crate) const ABOVE_ZERO: f64 = f64::from_bits(1);
 
 /// The piece of a quintic spline that holds an instant: a segment or a rest.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -135,22 +134,6 @@ impl<const L: usize> SplineLanes<L> {
     }
 }
 
-impl QuinticSpline {
-    /// `θd`, `θ̇d`, `θ̈d` at `t`: the block of one of [`SplineLanes`].
-    #[inline]
-    pub fn sample(&self, t: f64) -> RefSample {
-        let mut one = SplineLanes::<1>::default();
-        one.set(0, &self.piece(t));
-        let [p, v, a] = one.eval(Lanes([t]));
-        let joints = |x: Pair<1>| nalgebra::Vector2::new(x[0].0[0], x[1].0[0]);
-        RefSample {
-            theta_d: joints(p),
-            theta_d_dot: joints(v),
-            theta_d_ddot: joints(a),
-        }
-    }
-}
-
 /// The references of a block of `L` scenarios: in lanes when every one is a
 /// spline (random or point-to-point), else sampled lane by lane.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -221,6 +204,7 @@ mod tests {
     use super::*;
     use crate::reference::{PointToPointConfig, RandomSplineConfig, ReferenceConfig};
     use crate::rng::stream_rng;
+    use crate::sample::RefSample;
     use crate::scenario::ScenarioConfig;
 
     fn scenarios(reference: ReferenceConfig, n: usize) -> Vec<Scenario> {

@@ -22,7 +22,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector2;
 
-use crate::lanes::Piece;
+use crate::lanes::{Piece, SplineLanes, ABOVE_ZERO};
+use crate::sample::RefSample;
+use hydroarm_numerics::{Lanes, Pair};
 
 /// Power coefficients (local time) of the quintic Hermite segment from
 /// `(p0, v0, a0)` to `(p1, v1, a1)` over `duration > 0`.
@@ -260,13 +262,29 @@ impl QuinticSpline {
             return Piece::rest(first, f64::NEG_INFINITY, f64::INFINITY);
         }
         if t.is_nan() || t <= 0.0 {
-            return Piece::rest(first, f64::NEG_INFINITY, f64::from_bits(1));
+            return Piece::rest(first, f64::NEG_INFINITY, ABOVE_ZERO);
         }
         if t >= self.end {
             return Piece::rest(last, self.end, f64::INFINITY);
         }
         let i = self.locate(t);
         Piece::segment(&self.starts, self.end, i, self.coeffs[i])
+    }
+}
+
+impl QuinticSpline {
+    /// `θd`, `θ̇d`, `θ̈d` at `t`: the block of one of [`SplineLanes`].
+    #[inline]
+    pub fn sample(&self, t: f64) -> RefSample {
+        let mut one = SplineLanes::<1>::default();
+        one.set(0, &self.piece(t));
+        let [p, v, a] = one.eval(Lanes([t]));
+        let joints = |x: Pair<1>| Vector2::new(x[0].0[0], x[1].0[0]);
+        RefSample {
+            theta_d: joints(p),
+            theta_d_dot: joints(v),
+            theta_d_ddot: joints(a),
+        }
     }
 }
 
