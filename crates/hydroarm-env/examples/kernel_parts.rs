@@ -26,7 +26,7 @@ use hydroarm_env::{
 use hydroarm_numerics::{Lanes, Mask};
 use hydroarm_plant::{Model, Plant, PlantParams, State, StateLanes};
 use hydroarm_scenario::{
-    stream_rng, DisturbanceConfig, ReferenceConfig, ReferenceLanes, Scenario, ScenarioConfig,
+    stream_rng, DisturbanceConfig, ReferenceConfig, Scenario, ScenarioConfig, ScenarioLanes,
     ScenarioRng,
 };
 use std::hint::black_box;
@@ -73,23 +73,38 @@ fn controls(p: &mut Parts<'_>, n: usize) {
     }
 }
 
+/// Every lane of the block at the same `t`: the tick's own sampling
+/// ([`ScenarioLanes`]).
 #[inline(always)]
 fn references(p: &mut Parts<'_>, n: usize) {
+    let mut lanes = ScenarioLanes::<L>::new(&p.scenarios);
+    let mut out = [[Lanes::splat(0.0); 2]; 3];
     for k in 0..n {
-        for s in &p.scenarios {
-            black_box(s.sample_reference(k as f64 * DT));
-        }
+        let t = Lanes::splat(k as f64 * DT);
+        lanes
+            .reference
+            .sample(&p.scenarios, t, Mask::splat(true), &mut out);
+        black_box(&out);
     }
 }
 
+/// As [`references`], the disturbance and its impulse onsets.
 #[inline(always)]
 fn disturbances(p: &mut Parts<'_>, n: usize) {
+    let mut lanes = ScenarioLanes::<L>::new(&p.scenarios);
+    let mut d = [Lanes::splat(0.0); 2];
+    let mut onsets = [0; L];
     for k in 0..n {
         let (after, t) = ((k as f64 - 1.0) * DT, k as f64 * DT);
-        for s in &mut p.scenarios {
-            black_box(s.sample_disturbance(t));
-            black_box(s.impulse_onsets(after, t));
-        }
+        lanes.disturbance.sample(
+            &mut p.scenarios,
+            Lanes::splat(t),
+            Lanes::splat(after),
+            Mask::splat(true),
+            &mut d,
+            &mut onsets,
+        );
+        black_box((&d, &onsets));
     }
 }
 
@@ -140,7 +155,7 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
     let drive = Drive::baseline();
     let gains = GainLanes::splat(p.baseline.gains());
     let mut record = BlockRecord::default();
-    let mut references = ReferenceLanes::new(&p.scenarios);
+    let mut lanes = ScenarioLanes::new(&p.scenarios);
     for _ in 0..n {
         tick(
             p.settings,
@@ -148,7 +163,7 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
             &gains,
             p.model,
             &mut p.scenarios,
-            &mut references,
+            &mut lanes,
             &mut p.rngs,
             &drive,
             Mask::splat(true),

@@ -8,7 +8,7 @@
 use hydroarm_control::{Baseline, BaselineConfig, GainLanes};
 use hydroarm_numerics::Mask;
 use hydroarm_plant::{Plant, PlantParams, State};
-use hydroarm_scenario::{stream_rng, ReferenceLanes, Scenario, ScenarioConfig};
+use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioLanes};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -281,7 +281,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     let gains = crate::schedule::with_values(baseline.gains(), &baseline, &values, "controller")?;
     let gains = GainLanes::splat(&gains);
     let mut record = BlockRecord::default();
-    let mut references = ReferenceLanes::new(std::slice::from_ref(&scenario));
+    let mut lanes = ScenarioLanes::new(std::slice::from_ref(&scenario));
     for _ in 0..ticks {
         tick(
             &settings,
@@ -289,7 +289,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
             &gains,
             &model,
             std::slice::from_mut(&mut scenario),
-            &mut references,
+            &mut lanes,
             std::slice::from_mut(&mut rng),
             &drive,
             Mask::splat(true),

@@ -22,7 +22,7 @@
 use hydroarm_control::{Baseline, CommandLanes, GainLanes, ObserverLanes, ObserverState};
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::{Current, Flow, Model, State, StateLanes};
-use hydroarm_scenario::{CurrentSignal, RefSample, ReferenceLanes, Scenario, ScenarioRng};
+use hydroarm_scenario::{CurrentSignal, RefSample, Scenario, ScenarioLanes, ScenarioRng};
 use nalgebra::Vector2;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -388,26 +388,30 @@ fn control<const L: usize>(
     baseline: &Baseline,
     gains: &GainLanes<L>,
     scenarios: &mut [Scenario],
-    references: &mut ReferenceLanes<L>,
+    lanes: &mut ScenarioLanes<L>,
     drive: &Drive<L>,
     alive: Mask<L>,
     block: &Block<L>,
     record: &mut BlockRecord<L>,
 ) -> CommandLanes<L> {
     let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
-    references.sample(scenarios, t, alive, &mut record.reference);
-    for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
-        if !alive.0[l] {
-            continue;
-        }
-        let dl = scenario.sample_disturbance(t.0[l]);
-        record.onsets[l] =
-            scenario.impulse_onsets(previous_tick_time(block.tick[l], settings), t.0[l]);
-        for j in 0..2 {
-            record.d[j].0[l] = dl[j];
-        }
-        if settings.current {
-            set_flow(&mut record.flow, l, scenario.sample_current(t.0[l]));
+    let after = Lanes::from_fn(|l| previous_tick_time(block.tick[l], settings));
+    lanes
+        .reference
+        .sample(scenarios, t, alive, &mut record.reference);
+    lanes.disturbance.sample(
+        scenarios,
+        t,
+        after,
+        alive,
+        &mut record.d,
+        &mut record.onsets,
+    );
+    if settings.current {
+        for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+            if alive.0[l] {
+                set_flow(&mut record.flow, l, scenario.sample_current(t.0[l]));
+            }
         }
     }
     let command = baseline.command_lanes(gains, &block.xhat, &block.y, &record.reference);
@@ -442,9 +446,9 @@ fn previous_tick_time(tick: u64, settings: &LoopSettings) -> f64 {
 /// One full control tick of the lanes in `alive`; advances each of them by
 /// `dt_ctrl`. `scenarios[l]`, `rngs[l]` and lane `l` of `gains` (the
 /// controller's parameters) belong to lane `l`; lanes past their end must
-/// not be alive. Lanes not alive are left as they are. `references` holds
-/// the references of `scenarios` in lanes across the ticks of a run
-/// (`ReferenceLanes::new(scenarios)` before the first).
+/// not be alive. Lanes not alive are left as they are. `lanes` holds the
+/// references and disturbances of `scenarios` in lanes across the ticks of
+/// a run (`ScenarioLanes::new(scenarios)` before the first).
 ///
 /// What the tick saw is written into `record`, which the ticks of a run
 /// share (so that it is neither zeroed nor copied each tick); its lanes not
@@ -461,7 +465,7 @@ pub fn tick<const L: usize>(
     gains: &GainLanes<L>,
     model: &Model<L>,
     scenarios: &mut [Scenario],
-    references: &mut ReferenceLanes<L>,
+    lanes: &mut ScenarioLanes<L>,
     rngs: &mut [ScenarioRng],
     drive: &Drive<L>,
     alive: Mask<L>,
@@ -469,7 +473,7 @@ pub fn tick<const L: usize>(
     record: &mut BlockRecord<L>,
 ) {
     let command = control(
-        settings, baseline, gains, scenarios, references, drive, alive, block, record,
+        settings, baseline, gains, scenarios, lanes, drive, alive, block, record,
     );
     let tau = record.tau;
     let xhat = baseline.observe_lanes(gains, &block.xhat, &command, &tau, settings.dt_ctrl);
@@ -557,7 +561,7 @@ pub fn final_record(
         baseline,
         gains,
         scenarios,
-        &mut ReferenceLanes::new(scenarios),
+        &mut ScenarioLanes::new(scenarios),
         drive,
         Mask::splat(true),
         block,

@@ -305,7 +305,7 @@ impl Disturbance {
     pub fn sample(&mut self, t: f64) -> Vector2<f64> {
         match self {
             Self::None => Vector2::zeros(),
-            Self::Paper => Vector2::new((0.2 * PI * t).sin(), (0.4 * PI * t).sin()),
+            Self::Paper => paper(t),
             Self::Sines(s) | Self::Bias(s) => s.sample(t),
             Self::OrnsteinUhlenbeck(ou) => ou.sample(t),
             Self::Impulses(i) => i.sample(t),
@@ -337,6 +337,14 @@ impl Disturbance {
             Self::Sum(terms) => terms.iter().all(Self::is_smooth),
         }
     }
+}
+
+/// The paper's disturbance at `t`. Out of line: inlined into a sum's loop,
+/// its two `sin` calls were hoisted out of the loop and made for every sum,
+/// whether it had a paper term or not.
+#[inline(never)]
+fn paper(t: f64) -> Vector2<f64> {
+    Vector2::new((0.2 * PI * t).sin(), (0.4 * PI * t).sin())
 }
 
 /// Ornstein–Uhlenbeck noise per joint, advanced exactly between sample times.
@@ -406,6 +414,14 @@ impl OrnsteinUhlenbeck {
     pub fn drift(&self) -> Vector2<f64> {
         -self.x / self.tau_c
     }
+}
+
+/// A constant load of an impulse train: `value` for `from ≤ t < until`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Hold {
+    pub from: f64,
+    pub until: f64,
+    pub value: [f64; 2],
 }
 
 /// Pre-drawn contact loads: a piecewise-constant torque.
@@ -507,6 +523,44 @@ impl Impulses {
                     .count() as u32
             }
         }
+    }
+
+    /// The interval of constant load that holds `t`, with its load (the
+    /// value of [`Impulses::sample`] at every instant of it). Of a NaN `t`,
+    /// a zero load that holds no instant.
+    pub(crate) fn hold(&self, t: f64) -> Hold {
+        let zero = |from, until| Hold {
+            from,
+            until,
+            value: [0.0; 2],
+        };
+        if t.is_nan() {
+            return zero(f64::INFINITY, f64::NEG_INFINITY);
+        }
+        match self.times.first() {
+            None => zero(f64::NEG_INFINITY, f64::INFINITY),
+            Some(&first) if t < first => zero(f64::NEG_INFINITY, first),
+            Some(_) => {
+                let i = self.times.partition_point(|&s| s <= t) - 1;
+                Hold {
+                    from: self.times[i],
+                    until: self.times.get(i + 1).copied().unwrap_or(f64::INFINITY),
+                    value: self.values[i].into(),
+                }
+            }
+        }
+    }
+
+    /// The onset-free interval around `t`: `(last onset ≤ t, first onset >
+    /// t)`, infinite where there is none. For `from ≤ after` and `until <
+    /// until_of_it`, [`Impulses::onsets_in`]`(after, until)` is zero.
+    pub(crate) fn quiet(&self, t: f64) -> (f64, f64) {
+        let next = self.onsets.partition_point(|&s| s <= t);
+        let from = next
+            .checked_sub(1)
+            .map_or(f64::NEG_INFINITY, |i| self.onsets[i]);
+        let until = self.onsets.get(next).copied().unwrap_or(f64::INFINITY);
+        (from, until)
     }
 
     /// The load at `t`.

@@ -7,9 +7,11 @@
 
 use hydroarm_numerics::{Lanes, Mask, Pair};
 
+use crate::disturbance::{Disturbance, Impulses};
 use crate::quintic::QuinticSpline;
 use crate::reference::Reference;
 use crate::scenario::Scenario;
+use crate::sines::{rotate, SineOscillator};
 
 /// The least positive `f64`: a piece that starts at it holds every `t > 0`.
 pub(crate) const ABOVE_ZERO: f64 = f64::from_bits(1);
@@ -199,9 +201,355 @@ impl<const L: usize> ReferenceLanes<L> {
     }
 }
 
+/// The impulse-train terms of `L` disturbances, one per lane: each lane's
+/// present constant load and the onset-free interval around its last time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct HoldLanes<const L: usize> {
+    from: Lanes<L>,
+    until: Lanes<L>,
+    value: Pair<L>,
+    quiet_from: Lanes<L>,
+    quiet_until: Lanes<L>,
+}
+
+impl<const L: usize> Default for HoldLanes<L> {
+    /// Every lane holding no instant (its first sample looks it up).
+    fn default() -> Self {
+        Self {
+            from: Lanes::splat(f64::INFINITY),
+            until: Lanes::splat(f64::NEG_INFINITY),
+            value: [Lanes::splat(0.0); 2],
+            quiet_from: Lanes::splat(f64::INFINITY),
+            quiet_until: Lanes::splat(f64::NEG_INFINITY),
+        }
+    }
+}
+
+/// Most sinusoids per joint a sine term held in lanes may have; a term
+/// with more is sampled lane by lane.
+const MAX_SINES: usize = 4;
+
+/// The sine oscillators of `L` disturbance terms, one per lane, all with
+/// `count` sinusoids per joint: their offsets, amplitudes, phasors and
+/// rotations, so that a tick that is one rotation of every lane's phasors
+/// ([`SineOscillator::rotates_to`]) is one rotation of the lanes. A lane
+/// whose tick is not (its first, a resync, a change of step) samples its own
+/// oscillator and is loaded from it again; every lane's oscillator is kept
+/// up to date at each tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SineLanes<const L: usize> {
+    count: usize,
+    offset: Pair<L>,
+    /// Per sinusoid and joint.
+    amp: [Pair<L>; MAX_SINES],
+    /// Per sinusoid and joint, `[sin, cos]` of the phase at `t`.
+    phasors: [[[Lanes<L>; 2]; 2]; MAX_SINES],
+    /// Per sinusoid and joint, `[sin, cos]` of `ω dt`.
+    rotations: [[[Lanes<L>; 2]; 2]; MAX_SINES],
+}
+
+impl<const L: usize> SineLanes<L> {
+    /// The lanes of `oscillators`, lane `l` the `l`-th (at most `L`); none
+    /// unless every one has the same count of sinusoids, at most [`MAX_SINES`].
+    fn new<'a>(
+        oscillators: impl Iterator<Item = Option<&'a SineOscillator>> + Clone,
+    ) -> Option<Self> {
+        let count = oscillators.clone().next()??.sum.terms.len();
+        let all = oscillators
+            .clone()
+            .all(|o| o.is_some_and(|o| o.sum.terms.len() == count));
+        if !all || count > MAX_SINES {
+            return None;
+        }
+        let zero = [Lanes::splat(0.0); 2];
+        let mut lanes = Self {
+            count,
+            offset: zero,
+            amp: [zero; MAX_SINES],
+            phasors: [[zero; 2]; MAX_SINES],
+            rotations: [[zero; 2]; MAX_SINES],
+        };
+        for (l, o) in oscillators.enumerate().take(L) {
+            lanes.load(l, o.expect("checked above"));
+        }
+        Some(lanes)
+    }
+
+    /// Lane `l` from `o`.
+    #[inline(always)]
+    fn load(&mut self, l: usize, o: &SineOscillator) {
+        for j in 0..2 {
+            self.offset[j].0[l] = o.sum.offset[j];
+        }
+        for (k, term) in o.sum.terms.iter().enumerate() {
+            for j in 0..2 {
+                self.amp[k][j].0[l] = term.amp[j];
+                for i in 0..2 {
+                    self.phasors[k][j][i].0[l] = o.phasors[k][j][i];
+                    self.rotations[k][j][i].0[l] = o.rotations[k][j][i];
+                }
+            }
+        }
+    }
+
+    /// One rotation of every lane's phasors, in place: the values.
+    #[inline(always)]
+    fn rotate(&mut self) -> Pair<L> {
+        let mut x = self.offset;
+        for k in 0..self.count {
+            for j in 0..2 {
+                x[j] = rotate(
+                    &mut self.phasors[k][j],
+                    self.rotations[k][j],
+                    self.amp[k][j],
+                    x[j],
+                );
+            }
+        }
+        x
+    }
+}
+
+/// The terms of `disturbance` if it is a sum, else none.
+fn terms(disturbance: &Disturbance) -> &[Disturbance] {
+    match disturbance {
+        Disturbance::Sum(terms) => terms,
+        _ => &[],
+    }
+}
+
+/// As [`terms`], mutably.
+fn terms_mut(disturbance: &mut Disturbance) -> &mut [Disturbance] {
+    match disturbance {
+        Disturbance::Sum(terms) => terms,
+        _ => &mut [],
+    }
+}
+
+/// The sine oscillator of `term`, if it is one (sines or a bias).
+fn oscillator(term: &Disturbance) -> Option<&SineOscillator> {
+    match term {
+        Disturbance::Sines(o) | Disturbance::Bias(o) => Some(o),
+        _ => None,
+    }
+}
+
+/// As [`oscillator`], mutably.
+fn oscillator_mut(term: &mut Disturbance) -> Option<&mut SineOscillator> {
+    match term {
+        Disturbance::Sines(o) | Disturbance::Bias(o) => Some(o),
+        _ => None,
+    }
+}
+
+/// The impulse train of `term`, if it is one.
+fn impulses(term: &Disturbance) -> Option<&Impulses> {
+    match term {
+        Disturbance::Impulses(i) => Some(i),
+        _ => None,
+    }
+}
+
+/// The disturbances of a block of `L` scenarios. When every lane's is a sum
+/// of as many terms, the terms are added in lanes, in the sum's order (the
+/// bits of [`Disturbance::sample`]). A term that is an impulse train in
+/// every lane holds each lane's present load and onset-free interval, so a
+/// lane looks its train up only when its time leaves them; a term that is a
+/// sine oscillator in every lane (sines or a bias) is rotated in lanes. The
+/// other terms, and every lane of other blocks, sample their own.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisturbanceLanes<const L: usize> {
+    /// Number of terms of every lane's sum; 0 when the lanes differ.
+    terms: usize,
+    /// The first term that is an impulse train in every lane, with its lanes.
+    impulses: Option<(usize, HoldLanes<L>)>,
+    /// The first term that is a sine oscillator in every lane, with its lanes.
+    sines: Option<(usize, SineLanes<L>)>,
+}
+
+impl<const L: usize> DisturbanceLanes<L> {
+    /// For the disturbances of `scenarios`, lane `l` that of `scenarios[l]`
+    /// (at most `L`).
+    pub fn new(scenarios: &[Scenario]) -> Self {
+        let lanes = &scenarios[..scenarios.len().min(L)];
+        let Some(first) = lanes.first().map(|s| terms(&s.disturbance)) else {
+            return Self {
+                terms: 0,
+                impulses: None,
+                sines: None,
+            };
+        };
+        let same = lanes.iter().all(|s| {
+            matches!(s.disturbance, Disturbance::Sum(_))
+                && terms(&s.disturbance).len() == first.len()
+        });
+        let n = if same { first.len() } else { 0 };
+        let impulses = (0..n)
+            .find(|&k| {
+                lanes
+                    .iter()
+                    .all(|s| impulses(&terms(&s.disturbance)[k]).is_some())
+            })
+            .map(|k| (k, HoldLanes::default()));
+        let sines = (0..n).find_map(|k| {
+            SineLanes::new(
+                lanes
+                    .iter()
+                    .map(move |s| oscillator(&terms(&s.disturbance)[k])),
+            )
+            .map(|o| (k, o))
+        });
+        Self {
+            terms: n,
+            impulses,
+            sines,
+        }
+    }
+
+    /// Writes each lane's disturbance at its `t` into `d`, and the number of
+    /// its impulse onsets in `(after, t]` into `onsets`, for the lanes of
+    /// `on`; the other lanes keep what they held.
+    #[inline(always)]
+    pub fn sample(
+        &mut self,
+        scenarios: &mut [Scenario],
+        t: Lanes<L>,
+        after: Lanes<L>,
+        on: Mask<L>,
+        d: &mut Pair<L>,
+        onsets: &mut [u32; L],
+    ) {
+        if self.terms == 0 {
+            for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+                if on.0[l] {
+                    let v = scenario.sample_disturbance(t.0[l]);
+                    d[0].0[l] = v[0];
+                    d[1].0[l] = v[1];
+                    onsets[l] = scenario.impulse_onsets(after.0[l], t.0[l]);
+                }
+            }
+            return;
+        }
+        let mut counts = [0u32; L];
+        if let Some((k, lanes)) = &mut self.impulses {
+            let stale = on & !(lanes.from.le(t) & t.lt(lanes.until));
+            let loud = on & !(lanes.quiet_from.le(after) & t.lt(lanes.quiet_until));
+            if (stale | loud).any() {
+                for (l, scenario) in scenarios.iter().enumerate().take(L) {
+                    let Some(train) = impulses(&terms(&scenario.disturbance)[*k]) else {
+                        continue;
+                    };
+                    if stale.0[l] {
+                        let hold = train.hold(t.0[l]);
+                        lanes.from.0[l] = hold.from;
+                        lanes.until.0[l] = hold.until;
+                        lanes.value[0].0[l] = hold.value[0];
+                        lanes.value[1].0[l] = hold.value[1];
+                    }
+                    if loud.0[l] {
+                        counts[l] = train.onsets_in(after.0[l], t.0[l]);
+                        (lanes.quiet_from.0[l], lanes.quiet_until.0[l]) = train.quiet(t.0[l]);
+                    }
+                }
+            }
+        }
+        let mut sum = [Lanes::splat(0.0); 2];
+        for i in 0..self.terms {
+            if let Some((_, lanes)) = self.impulses.as_ref().filter(|(k, _)| *k == i) {
+                sum = [sum[0] + lanes.value[0], sum[1] + lanes.value[1]];
+                continue;
+            }
+            if let Some((_, lanes)) = self.sines.as_mut().filter(|(k, _)| *k == i) {
+                let x = rotate_or_sample(lanes, i, scenarios, t, on);
+                sum = [sum[0] + x[0], sum[1] + x[1]];
+                continue;
+            }
+            for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+                if on.0[l] {
+                    let term = &mut terms_mut(&mut scenario.disturbance)[i];
+                    let v = term.sample(t.0[l]);
+                    sum[0].0[l] += v[0];
+                    sum[1].0[l] += v[1];
+                    counts[l] += term.onsets_in(after.0[l], t.0[l]);
+                }
+            }
+        }
+        d[0] = on.select(sum[0], d[0]);
+        d[1] = on.select(sum[1], d[1]);
+        for (l, count) in counts.into_iter().enumerate() {
+            if on.0[l] {
+                onsets[l] = count;
+            }
+        }
+    }
+}
+
+/// The values of the sine term `i` of the lanes of `on` at their `t`: one
+/// rotation of the lanes, kept (and written to its oscillator, as its own
+/// sample would) where a lane's oscillator takes one; a lane whose
+/// oscillator does not samples it, and every other lane is loaded again
+/// from its oscillator.
+#[inline(always)]
+fn rotate_or_sample<const L: usize>(
+    lanes: &mut SineLanes<L>,
+    i: usize,
+    scenarios: &mut [Scenario],
+    t: Lanes<L>,
+    on: Mask<L>,
+) -> Pair<L> {
+    let mut x = lanes.rotate();
+    for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+        let Some(o) = oscillator_mut(&mut terms_mut(&mut scenario.disturbance)[i]) else {
+            continue;
+        };
+        if on.0[l] && o.rotates_to(t.0[l]) {
+            for (k, phasor) in o.phasors.iter_mut().enumerate() {
+                for (j, p) in phasor.iter_mut().enumerate() {
+                    *p = [lanes.phasors[k][j][0].0[l], lanes.phasors[k][j][1].0[l]];
+                }
+            }
+            o.since_sync += 1;
+            o.t = t.0[l];
+            o.value = nalgebra::Vector2::new(x[0].0[l], x[1].0[l]);
+            continue;
+        }
+        if on.0[l] {
+            let v = o.sample(t.0[l]);
+            x[0].0[l] = v[0];
+            x[1].0[l] = v[1];
+        }
+        lanes.load(l, o);
+    }
+    x
+}
+
+/// The scenario sampling of a block of `L` scenarios across the ticks of a
+/// run: references and disturbances in lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScenarioLanes<const L: usize> {
+    /// The references.
+    pub reference: ReferenceLanes<L>,
+    /// The disturbances.
+    pub disturbance: DisturbanceLanes<L>,
+}
+
+impl<const L: usize> ScenarioLanes<L> {
+    /// For `scenarios`, lane `l` that of `scenarios[l]` (at most `L`).
+    pub fn new(scenarios: &[Scenario]) -> Self {
+        Self {
+            reference: ReferenceLanes::new(scenarios),
+            disturbance: DisturbanceLanes::new(scenarios),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::disturbance::{
+        BiasConfig, DisturbanceConfig, ImpulsesConfig, OrnsteinUhlenbeckConfig, SinesConfig,
+    };
+    use crate::range::UniformRange;
     use crate::reference::{PointToPointConfig, RandomSplineConfig, ReferenceConfig};
     use crate::rng::stream_rng;
     use crate::sample::RefSample;
@@ -296,5 +644,196 @@ mod tests {
             one.eval(Lanes([t]))[0][0].0[0]
         };
         assert!((eval(&left, k) - eval(&right, k)).abs() < 1e-9);
+    }
+
+    /// Impulse trains dense enough that ticks of 10 ms meet onsets, pulses
+    /// that overlap and pulses that end at the same instant as others start.
+    fn dense_impulses() -> DisturbanceConfig {
+        DisturbanceConfig::Impulses(ImpulsesConfig {
+            rate: 8.0,
+            amplitude: UniformRange::new(-3.0, 3.0),
+            pulse_duration: UniformRange::new(0.005, 0.3),
+            step_probability: 0.3,
+        })
+    }
+
+    /// Scenarios of `disturbance` (lane `i` from stream `i`).
+    fn disturbed(disturbance: &DisturbanceConfig, n: usize) -> Vec<Scenario> {
+        let config = ScenarioConfig {
+            disturbance: disturbance.clone(),
+            ..ScenarioConfig::random_tracking()
+        };
+        (0..n)
+            .map(|i| Scenario::new(&config, 12.0, &mut stream_rng(11, i as u64)).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn every_lane_gives_the_bits_and_onsets_of_its_own_scalar_disturbance() {
+        let ScenarioConfig {
+            disturbance: tracking,
+            ..
+        } = ScenarioConfig::random_tracking();
+        let sum = |terms: Vec<DisturbanceConfig>| DisturbanceConfig::Sum { terms };
+        let ou = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig::default());
+        // (disturbance, whether the terms go in lanes, the impulse term's index)
+        let sines = |count| {
+            DisturbanceConfig::Sines(SinesConfig {
+                count,
+                ..SinesConfig::default()
+            })
+        };
+        let bias = DisturbanceConfig::Bias(BiasConfig::default());
+        // (disturbance, whether the terms go in lanes, the impulse term's
+        // index, the sine term's index)
+        let cases = [
+            (tracking.clone(), true, Some(2), Some(0)),
+            (
+                sum(vec![dense_impulses(), ou.clone(), tracking]),
+                true,
+                Some(0),
+                None,
+            ),
+            (
+                sum(vec![ou.clone(), dense_impulses(), dense_impulses()]),
+                true,
+                Some(1),
+                None,
+            ),
+            (
+                sum(vec![ou.clone(), DisturbanceConfig::Paper {}]),
+                true,
+                None,
+                None,
+            ),
+            (sum(vec![bias.clone(), sines(4), bias]), true, None, Some(0)),
+            (sum(vec![sines(5), sines(1)]), true, None, Some(1)),
+            (sum(vec![]), false, None, None),
+            (dense_impulses(), false, None, None),
+            (sines(2), false, None, None),
+            (DisturbanceConfig::Paper {}, false, None, None),
+        ];
+        for (disturbance, in_lanes, impulse_term, sine_term) in cases {
+            let mut lanes_of = disturbed(&disturbance, 3);
+            let mut alone = lanes_of.clone();
+            let mut lanes = DisturbanceLanes::<4>::new(&lanes_of);
+            assert_eq!(lanes.terms > 0, in_lanes, "{disturbance:?}");
+            assert_eq!(lanes.impulses.map(|(k, _)| k), impulse_term);
+            assert_eq!(lanes.sines.map(|(k, _)| k), sine_term);
+            let mut d = [Lanes::splat(7.0); 2];
+            let mut onsets = [99; 4];
+            let mut events = 0;
+            // Ticks of 10 ms past the end (12 s), lanes at different times,
+            // lane 1 skipping ticks (so its interval spans two ticks).
+            let mut after = Lanes::splat(f64::NEG_INFINITY);
+            for k in 0..1500u32 {
+                let t = Lanes::from_fn(|l| f64::from(k) * 0.01 + 0.37 * l as f64);
+                let on = Mask([true, k % 3 != 0, true, false]);
+                lanes.sample(&mut lanes_of, t, after, on, &mut d, &mut onsets);
+                for l in 0..3 {
+                    if on.0[l] {
+                        let want = alone[l].sample_disturbance(t.0[l]);
+                        let got = [d[0].0[l], d[1].0[l]];
+                        assert_eq!(
+                            got.map(f64::to_bits),
+                            [want[0].to_bits(), want[1].to_bits()]
+                        );
+                        let n = alone[l].impulse_onsets(after.0[l], t.0[l]);
+                        assert_eq!(onsets[l], n, "{k} {l}");
+                        events += n;
+                        after.0[l] = t.0[l];
+                    }
+                }
+                // A lane not on keeps what it held.
+                assert_eq!((d[0].0[3], d[1].0[3], onsets[3]), (7.0, 7.0, 99));
+            }
+            // The dense trains meet many onsets; the default train a few.
+            let dense = format!("{disturbance:?}").contains("rate: 8.0");
+            assert_eq!(events > 100, dense, "{events} {disturbance:?}");
+            // Each lane's own disturbance (oscillators, noise) ended where
+            // its scalar samples left its copy; only the impulse trains'
+            // search hints (`cursor`) may differ.
+            let state = |s: &Scenario| {
+                let debug = format!("{:?}", s.disturbance);
+                debug
+                    .split("cursor: ")
+                    .map(|part| part.trim_start_matches(|c: char| c.is_ascii_digit()))
+                    .collect::<String>()
+            };
+            for (s, a) in lanes_of.iter().zip(&alone) {
+                assert_eq!(state(s), state(a));
+            }
+        }
+    }
+
+    #[test]
+    fn lanes_whose_sums_differ_sample_their_own() {
+        let ou = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig::default());
+        let mut s = disturbed(
+            &DisturbanceConfig::Sum {
+                terms: vec![ou.clone(), dense_impulses()],
+            },
+            2,
+        );
+        s.extend(disturbed(
+            &DisturbanceConfig::Sum {
+                terms: vec![dense_impulses(), ou],
+            },
+            1,
+        ));
+        let lanes = DisturbanceLanes::<4>::new(&s);
+        // Same length: in lanes, but no term is an impulse train in every lane.
+        assert_eq!((lanes.terms, lanes.impulses.map(|(k, _)| k)), (2, None));
+        s.extend(disturbed(&DisturbanceConfig::Paper {}, 1));
+        assert_eq!(DisturbanceLanes::<4>::new(&s).terms, 0);
+        // Lanes past L do not count.
+        assert_eq!(DisturbanceLanes::<3>::new(&s).terms, 2);
+    }
+
+    #[test]
+    fn holds_and_quiet_intervals_tile_time() {
+        let s = disturbed(&dense_impulses(), 1);
+        let Disturbance::Impulses(train) = &s[0].disturbance else {
+            panic!("an impulse train");
+        };
+        let mut scalar = train.clone();
+        let onsets: Vec<f64> = (0..1300)
+            .map(|k| k as f64 * 0.01)
+            .filter(|&t| train.onsets_in(t - 0.01, t) > 0)
+            .collect();
+        assert!(onsets.len() > 50);
+        for k in 0..130_000 {
+            let t = -1.0 + k as f64 * 1e-4;
+            let hold = train.hold(t);
+            assert!(hold.from <= t && t < hold.until, "{t} {hold:?}");
+            assert_eq!(hold.value, <[f64; 2]>::from(scalar.sample(t)));
+            // Every instant of the hold has its value.
+            let mut probe = train.clone();
+            for u in [hold.from, 0.5 * (hold.from.max(t - 1.0) + t)] {
+                if u.is_finite() {
+                    assert_eq!(<[f64; 2]>::from(probe.sample(u)), hold.value, "{u}");
+                }
+            }
+            let (from, until) = train.quiet(t);
+            assert!(from <= t && t < until);
+            assert_eq!(train.onsets_in(from, until - 1e-12), 0);
+            if until.is_finite() {
+                assert!(train.onsets_in(from, until) > 0);
+            }
+        }
+        let nan = train.hold(f64::NAN);
+        assert!(nan.from > nan.until && nan.value == [0.0; 2]);
+        let none = disturbed(
+            &DisturbanceConfig::Impulses(ImpulsesConfig {
+                rate: 0.0,
+                ..ImpulsesConfig::default()
+            }),
+            1,
+        );
+        let Disturbance::Impulses(empty) = &none[0].disturbance else {
+            panic!("an impulse train");
+        };
+        assert_eq!(empty.hold(3.0).from, f64::NEG_INFINITY);
+        assert_eq!(empty.quiet(3.0), (f64::NEG_INFINITY, f64::INFINITY));
     }
 }

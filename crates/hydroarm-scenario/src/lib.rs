@@ -46,7 +46,7 @@ pub use disturbance::{
     OrnsteinUhlenbeckConfig, SinesConfig,
 };
 pub use error::{Result, ScenarioError};
-pub use lanes::{ReferenceLanes, SplineLanes};
+pub use lanes::{DisturbanceLanes, ReferenceLanes, ScenarioLanes, SplineLanes};
 pub use nalgebra::Vector2;
 pub use quintic::QuinticSpline;
 pub use range::UniformRange;

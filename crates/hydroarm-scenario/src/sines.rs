@@ -1,6 +1,8 @@
 //! Sums of sinusoids per joint, `x_j(t) = o_j + Σ_k a_jk sin(ω_jk t + φ_jk)`,
 //! shared by the multi-sine reference, the sine disturbance and the slow bias.
 
+use std::ops::{Add, Mul, Sub};
+
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -21,8 +23,8 @@ pub(crate) struct SineTerm {
 /// `offset + Σ_k a_k sin(ω_k t + φ_k)` per joint, with its exact derivatives.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SineSum {
-    offset: [f64; 2],
-    terms: Vec<SineTerm>,
+    pub(crate) offset: [f64; 2],
+    pub(crate) terms: Vec<SineTerm>,
 }
 
 /// The random draws of one [`SineSum`].
@@ -134,21 +136,21 @@ const RESYNC: u32 = 256;
 /// value then differs from [`SineSum::value`] by round-off (~1e-12 N·m).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SineOscillator {
-    sum: SineSum,
+    pub(crate) sum: SineSum,
     /// Per sinusoid and joint: `[sin, cos]` of the phase at `t`.
-    phasors: Vec<[[f64; 2]; 2]>,
+    pub(crate) phasors: Vec<[[f64; 2]; 2]>,
     /// Per sinusoid and joint: `[sin, cos]` of `ω dt`.
-    rotations: Vec<[[f64; 2]; 2]>,
+    pub(crate) rotations: Vec<[[f64; 2]; 2]>,
     /// Time of the current value.
-    t: f64,
+    pub(crate) t: f64,
     /// Step the rotations were computed for.
-    dt: f64,
+    pub(crate) dt: f64,
     /// Value at `t`.
-    value: Vector2<f64>,
+    pub(crate) value: Vector2<f64>,
     /// Rotations since the last exact evaluation.
-    since_sync: u32,
+    pub(crate) since_sync: u32,
     /// Whether `t`, `value` and the phasors hold a sample.
-    synced: bool,
+    pub(crate) synced: bool,
 }
 
 impl SineOscillator {
@@ -172,17 +174,25 @@ impl SineOscillator {
         &self.sum
     }
 
+    /// Whether the value at `t` is one rotation of the phasors: `t` one
+    /// more step of the step the rotations hold, within the resync count.
+    #[inline(always)]
+    pub(crate) fn rotates_to(&self, t: f64) -> bool {
+        let dt = t - self.t;
+        self.synced
+            && dt > 0.0
+            && (dt - self.dt).abs() <= 1e-9 * self.dt
+            && self.since_sync < RESYNC
+    }
+
     /// The value at `t`.
     #[inline]
     pub fn sample(&mut self, t: f64) -> Vector2<f64> {
         if self.synced && t == self.t {
             return self.value;
         }
-        let dt = t - self.t;
-        let advancing = self.synced && dt > 0.0;
-        let same_step = (dt - self.dt).abs() <= 1e-9 * self.dt;
         let mut x = self.sum.offset;
-        if advancing && same_step && self.since_sync < RESYNC {
+        if self.rotates_to(t) {
             for (term, (ph, rot)) in self
                 .sum
                 .terms
@@ -190,16 +200,14 @@ impl SineOscillator {
                 .zip(self.phasors.iter_mut().zip(&self.rotations))
             {
                 for j in 0..2 {
-                    let [s, c] = ph[j];
-                    let [sr, cr] = rot[j];
-                    let s1 = s * cr + c * sr;
-                    ph[j] = [s1, c * cr - s * sr];
-                    x[j] += term.amp[j] * s1;
+                    x[j] = rotate(&mut ph[j], rot[j], term.amp[j], x[j]);
                 }
             }
             self.since_sync += 1;
         } else {
-            if advancing && !same_step {
+            let dt = t - self.t;
+            let same_step = (dt - self.dt).abs() <= 1e-9 * self.dt;
+            if self.synced && dt > 0.0 && !same_step {
                 self.dt = dt;
                 for (term, rot) in self.sum.terms.iter().zip(&mut self.rotations) {
                     for (r, omega) in rot.iter_mut().zip(term.omega) {
@@ -222,6 +230,21 @@ impl SineOscillator {
         self.value = Vector2::from(x);
         self.value
     }
+}
+
+/// Advances `phasor` (`[sin, cos]` of a phase) by `rotation` (`[sin, cos]`
+/// of one step's angle) and returns `x + amp · sin` of the new phase: one
+/// sinusoid's step, for one value or for lanes of them.
+#[inline(always)]
+pub(crate) fn rotate<T>(phasor: &mut [T; 2], rotation: [T; 2], amp: T, x: T) -> T
+where
+    T: Copy + Add<Output = T> + Sub<Output = T> + Mul<Output = T>,
+{
+    let [s, c] = *phasor;
+    let [sr, cr] = rotation;
+    let s1 = s * cr + c * sr;
+    *phasor = [s1, c * cr - s * sr];
+    x + amp * s1
 }
 
 #[cfg(test)]

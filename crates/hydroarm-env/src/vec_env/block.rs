@@ -5,7 +5,7 @@
 use hydroarm_control::GainLanes;
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::Model;
-use hydroarm_scenario::{ReferenceLanes, Scenario, ScenarioRng};
+use hydroarm_scenario::{Scenario, ScenarioLanes, ScenarioRng};
 
 use super::batch::Slots;
 use super::finish::{finish_step, Divergence, StepTotals};
@@ -211,7 +211,7 @@ impl<const W: usize> Frames<'_, W> {
         let max_error = Lanes::splat(shared.config.max_error);
         let mut acc = MetricsLanes::<W>::gather(metrics);
         let mut record = BlockRecord::default();
-        let mut references = ReferenceLanes::new(scenarios);
+        let mut lanes = ScenarioLanes::new(scenarios);
         for _ in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
@@ -222,7 +222,7 @@ impl<const W: usize> Frames<'_, W> {
                 self.gains,
                 self.model,
                 scenarios,
-                &mut references,
+                &mut lanes,
                 rngs,
                 self.drive,
                 alive,
