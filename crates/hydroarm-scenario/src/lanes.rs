@@ -246,6 +246,11 @@ struct SineLanes<const L: usize> {
     phasors: [[[Lanes<L>; 2]; 2]; MAX_SINES],
     /// Per sinusoid and joint, `[sin, cos]` of `ω dt`.
     rotations: [[[Lanes<L>; 2]; 2]; MAX_SINES],
+    /// The time of each lane's oscillator when the lane was last loaded
+    /// from it or wrote to it: a lane whose oscillator has been sampled
+    /// since (the RK4 stage times of a continuous disturbance, a caller
+    /// between ticks) is loaded again before it rotates.
+    synced_at: Lanes<L>,
 }
 
 impl<const L: usize> SineLanes<L> {
@@ -268,6 +273,7 @@ impl<const L: usize> SineLanes<L> {
             amp: [zero; MAX_SINES],
             phasors: [[zero; 2]; MAX_SINES],
             rotations: [[zero; 2]; MAX_SINES],
+            synced_at: Lanes::splat(f64::NAN),
         };
         for (l, o) in oscillators.enumerate().take(L) {
             lanes.load(l, o.expect("checked above"));
@@ -278,6 +284,7 @@ impl<const L: usize> SineLanes<L> {
     /// Lane `l` from `o`.
     #[inline(always)]
     fn load(&mut self, l: usize, o: &SineOscillator) {
+        self.synced_at.0[l] = o.t;
         for j in 0..2 {
             self.offset[j].0[l] = o.sum.offset[j];
         }
@@ -502,7 +509,7 @@ fn rotate_or_sample<const L: usize>(
         let Some(o) = oscillator_mut(&mut terms_mut(&mut scenario.disturbance)[i]) else {
             continue;
         };
-        if on.0[l] && o.rotates_to(t.0[l]) {
+        if on.0[l] && o.t == lanes.synced_at.0[l] && o.rotates_to(t.0[l]) {
             for (k, phasor) in o.phasors.iter_mut().enumerate() {
                 for (j, p) in phasor.iter_mut().enumerate() {
                     *p = [lanes.phasors[k][j][0].0[l], lanes.phasors[k][j][1].0[l]];
@@ -511,6 +518,7 @@ fn rotate_or_sample<const L: usize>(
             o.since_sync += 1;
             o.t = t.0[l];
             o.value = nalgebra::Vector2::new(x[0].0[l], x[1].0[l]);
+            lanes.synced_at.0[l] = o.t;
             continue;
         }
         if on.0[l] {
@@ -743,6 +751,17 @@ mod tests {
                         events += n;
                         after.0[l] = t.0[l];
                     }
+                }
+                // Lane 2's own disturbance sampled half a step later by
+                // someone else (as RK4 stages do), every seventh tick: its
+                // next tick is then one rotation of the oscillator's new
+                // step, which the lanes' copy does not hold.
+                if k % 7 == 3 {
+                    let mid = t.0[2] + 0.005;
+                    assert_eq!(
+                        lanes_of[2].sample_disturbance(mid),
+                        alone[2].sample_disturbance(mid)
+                    );
                 }
                 // A lane not on keeps what it held.
                 assert_eq!((d[0].0[3], d[1].0[3], onsets[3]), (7.0, 7.0, 99));
