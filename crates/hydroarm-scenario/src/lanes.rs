@@ -767,7 +767,9 @@ mod tests {
                 assert_eq!((d[0].0[3], d[1].0[3], onsets[3]), (7.0, 7.0, 99));
             }
             // The dense trains meet many onsets; the default train a few.
-            let dense = format!("{disturbance:?}").contains("rate: 8.0");
+            let dense = disturbance == dense_impulses()
+                || matches!(&disturbance, DisturbanceConfig::Sum { terms }
+                    if terms.contains(&dense_impulses()));
             assert_eq!(events > 100, dense, "{events} {disturbance:?}");
             // Each lane's own disturbance (oscillators, noise) ended where
             // its scalar samples left its copy; only the impulse trains'
