@@ -98,7 +98,7 @@ fmt: $(VENV_STAMP)
 	$(VENV)/bin/ruff format $(PY_DIRS)
 
 bench: $(VENV_STAMP) develop
-	cargo bench --workspace
+	cargo bench -p hydroarm-bench
 	$(VENV)/bin/hydroarm bench
 
 clean:
