@@ -21,18 +21,25 @@ VENV_STAMP := $(VENV)/.deps.stamp
 # The extension module maturin builds into python/hydroarm/: one abi3 module
 # for every CPython >= 3.10 (pyproject.toml's [tool.maturin] features).
 NATIVE := python/hydroarm/_native.abi3.so
+# The cargo profile it is built with: release for `make run` and `make bench`;
+# `make test` builds it and the Rust tests in Cargo.toml's `checked` profile,
+# so that both share one build. The stamp says which profile built the module.
+PROFILE ?= release
+NATIVE_STAMP := $(VENV)/.native-$(PROFILE).stamp
+# tests/test_wheel.py builds its wheel in the same profile, from the same artefacts.
+export HYDROARM_CARGO_PROFILE := $(PROFILE)
 RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml Cargo.lock
 PY_DIRS := $(wildcard python tests agents)
 # agents/ is type-checked once it holds Python files.
 AGENTS := $(if $(shell find agents -name '*.py' 2>/dev/null),agents)
 
-.PHONY: help venv develop run test fmt lint typecheck bench clean
+.PHONY: help venv develop run test checks fmt lint typecheck bench clean
 
 help:
 	@echo "make run        the main job: hydroarm evaluate, the paper reproduction (builds first)"
 	@echo "make test       build, then every check: rustfmt, clippy, cargo test, ruff, mypy, pytest"
 	@echo "make venv       create .venv and install the dependencies (once per pyproject.toml change)"
-	@echo "make develop    build the extension (release) into .venv when sources changed"
+	@echo "make develop    build the extension (release; PROFILE=checked as make test does) into .venv"
 	@echo "make fmt        format Rust and Python sources"
 	@echo "make lint       rustfmt --check, clippy, ruff, mypy --strict, stubtest"
 	@echo "make bench      cargo bench (criterion), then hydroarm bench (throughput vs Acrobot)"
@@ -58,25 +65,31 @@ $(VENV_STAMP): $(RUN_STAMP)
 	$(call install_requirements,plots dev sb3 ray,$(VENV)/requirements.txt)
 	touch $@
 
-develop: $(NATIVE)
+develop: $(NATIVE_STAMP)
 
 # maturin develop installs the package in editable form (python/ on sys.path)
-# and copies the freshly built module here, so the module's mtime is the stamp.
-# A module built for one interpreter (an older non-abi3 build) would be
-# imported before the abi3 one, so it goes first.
-$(NATIVE): $(RUN_STAMP) $(RUST_SOURCES) pyproject.toml
-	rm -f python/hydroarm/_native.cpython-*.so
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release
+# and copies the freshly built module to $(NATIVE). A module built for one
+# interpreter (an older non-abi3 build) would be imported before the abi3
+# one, so it goes first, with the stamp of the profile that built the last one.
+$(NATIVE_STAMP): $(RUN_STAMP) $(RUST_SOURCES) pyproject.toml
+	rm -f python/hydroarm/_native.cpython-*.so $(VENV)/.native-*.stamp
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --profile $(PROFILE)
 	touch $@
 
 run: develop
 	$(VENV)/bin/hydroarm evaluate
 
-# The examples (profilers and table printers, slow to build unoptimised) are
-# type-checked by clippy --all-targets, not built again here.
-test: $(VENV_STAMP) lint
-	cargo test --workspace --lib --bins --tests
-	cargo test --workspace --doc
+# Everything in the `checked` profile: the extension, then the Rust tests
+# (which reuse its artefacts), then pytest against that extension.
+test:
+	$(MAKE) --no-print-directory PROFILE=checked checks
+
+# The examples (profilers and table printers) and the benchmarks are
+# type-checked by clippy --all-targets, not built again here; the benchmark
+# crate's criterion would change the features of the kernel's dependencies.
+checks: $(VENV_STAMP) lint
+	cargo test --profile $(PROFILE) --workspace --exclude hydroarm-bench --lib --bins --tests
+	cargo test --profile $(PROFILE) --workspace --exclude hydroarm-bench --doc
 	$(VENV)/bin/pytest
 
 lint: $(VENV_STAMP) develop
@@ -102,4 +115,4 @@ bench: $(VENV_STAMP) develop
 	$(VENV)/bin/hydroarm bench
 
 clean:
-	rm -f $(NATIVE) $(RUN_STAMP) $(VENV_STAMP)
+	rm -f $(NATIVE) $(RUN_STAMP) $(VENV_STAMP) $(VENV)/.native-*.stamp

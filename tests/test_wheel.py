@@ -2,19 +2,23 @@
 CPython >= 3.10, and a fresh venv holding only that wheel and its declared
 dependencies makes an environment, steps it and runs ``hydroarm.evaluate``.
 
-The build reuses the release artefacts of ``make develop`` (same features and
-profile), so it costs a link and a zip; the venv's packages come from pip's cache.
+The build reuses the artefacts of ``make develop`` (same features, and the cargo
+profile the Makefile names in ``HYDROARM_CARGO_PROFILE``: ``checked`` under
+``make test``, else ``release``), so it costs a link and a zip; the venv's packages
+come from pip's cache.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+PROFILE = os.environ.get("HYDROARM_CARGO_PROFILE", "release")
 
 SCRIPT = """
 import json, math, sys
@@ -48,7 +52,7 @@ def test_the_abi3_wheel_installs_alone_and_runs(tmp_path: Path) -> None:
     dist = tmp_path / "dist"
     maturin = Path(sys.executable).parent / "maturin"
     subprocess.run(
-        [str(maturin), "build", "--release", "--quiet", "--out", str(dist)],
+        [str(maturin), "build", "--profile", PROFILE, "--quiet", "--out", str(dist)],
         cwd=ROOT,
         check=True,
         capture_output=True,
