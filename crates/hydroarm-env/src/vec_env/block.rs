@@ -152,6 +152,34 @@ struct BlockRun<'a, const W: usize> {
     observations: [ObservationInputs; W],
 }
 
+/// The copies of [`Frames::run_generic`] compiled for each instruction set of
+/// [`hydroarm_numerics::instruction_sets!`], one module each. The compiler
+/// puts a module's code in a codegen unit of its own, so that the copies, the
+/// largest functions of the workspace, are optimised in parallel where the
+/// profile allows more than one unit (the `checked` profile of `make test`).
+#[allow(non_snake_case)]
+mod compiled {
+    use super::{BlockRun, Frames};
+
+    macro_rules! modules {
+        ([] $($name:ident => [$($feature:tt),*];)*) => {$(
+            pub(super) mod $name {
+                use super::{BlockRun, Frames};
+
+                hydroarm_numerics::with_features!([$($feature),*]
+                    pub(in super::super) fn run<const L: usize>(
+                        f: &Frames<'_, L>,
+                        run: &mut BlockRun<'_, L>,
+                    ) {
+                        f.run_generic(run)
+                    }
+                );
+            }
+        )*};
+    }
+    hydroarm_numerics::instruction_sets!(modules);
+}
+
 /// The ticks of one agent step of a block: the hot loop, compiled once per
 /// instruction set.
 struct Frames<'a, const W: usize> {
@@ -175,15 +203,10 @@ impl<const W: usize> Frames<'_, W> {
             ([] $($name:ident => [$($feature:tt),*];)*) => {
                 match frames.shared.isa {
                     $(InstructionSet::$name => {
-                        hydroarm_numerics::with_features!([$($feature),*]
-                            fn compiled<const L: usize>(f: &Frames<'_, L>, run: &mut BlockRun<'_, L>) {
-                                f.run_generic(run)
-                            }
-                        );
                         // SAFETY: `InstructionSet::resolve` checked that the CPU
                         // has these features.
                         #[cfg(target_arch = "x86_64")]
-                        return unsafe { compiled(frames, run) };
+                        return unsafe { compiled::$name::run(frames, run) };
                     })*
                     _ => {}
                 }
