@@ -3,7 +3,7 @@
 //! iteration: lane by lane from each scenario against
 //! [`ScenarioLanes`], side by side in one run.
 //!
-//! `cargo bench -p hydroarm-bench --bench lanes`
+//! `cargo bench -p hydroarm-bench --no-default-features --bench lanes`
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};

@@ -7,4 +7,8 @@
 //! - `cargo bench -p hydroarm-bench --bench paper`: the paper-scenario runs,
 //!   batched stepping and the batched kernel on each instruction set.
 //!
+//! The paper bench needs the `env` feature (on by default): with
+//! `--no-default-features` the plant and lanes benches build without the
+//! environment crate, in about a minute.
+//!
 //! This library holds no code.
