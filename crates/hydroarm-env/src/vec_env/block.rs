@@ -157,6 +157,8 @@ struct BlockRun<'a, const W: usize> {
 /// puts a module's code in a codegen unit of its own, so that the copies, the
 /// largest functions of the workspace, are optimised in parallel where the
 /// profile allows more than one unit (the `checked` profile of `make test`).
+/// The baseline copy stays in this module's unit.
+#[cfg(target_arch = "x86_64")]
 #[allow(non_snake_case)]
 mod compiled {
     use super::{BlockRun, Frames};
