@@ -328,6 +328,16 @@ impl Disturbance {
         }
     }
 
+    /// Whether the disturbance has impulse events, whose onsets
+    /// [`Disturbance::onsets_in`] counts (it counts none otherwise).
+    pub fn has_events(&self) -> bool {
+        match self {
+            Self::Impulses(_) => true,
+            Self::Sum(terms) => terms.iter().any(Self::has_events),
+            _ => false,
+        }
+    }
+
     /// Whether the disturbance is a smooth function of time alone (no noise,
     /// no jumps), so that evaluating it at the RK4 stage times is meaningful.
     pub fn is_smooth(&self) -> bool {

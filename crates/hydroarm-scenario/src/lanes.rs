@@ -372,6 +372,9 @@ pub struct DisturbanceLanes<const L: usize> {
     impulses: Option<(usize, HoldLanes<L>)>,
     /// The first term that is a sine oscillator in every lane, with its lanes.
     sines: Option<(usize, SineLanes<L>)>,
+    /// Whether a lane's disturbance has impulse events: without, no lane has
+    /// onsets to count.
+    events: bool,
 }
 
 impl<const L: usize> DisturbanceLanes<L> {
@@ -384,6 +387,7 @@ impl<const L: usize> DisturbanceLanes<L> {
                 terms: 0,
                 impulses: None,
                 sines: None,
+                events: false,
             };
         };
         let same = lanes.iter().all(|s| {
@@ -410,6 +414,7 @@ impl<const L: usize> DisturbanceLanes<L> {
             terms: n,
             impulses,
             sines,
+            events: lanes.iter().any(|s| s.disturbance.has_events()),
         }
     }
 
@@ -432,7 +437,11 @@ impl<const L: usize> DisturbanceLanes<L> {
                     let v = scenario.sample_disturbance(t.0[l]);
                     d[0].0[l] = v[0];
                     d[1].0[l] = v[1];
-                    onsets[l] = scenario.impulse_onsets(after.0[l], t.0[l]);
+                    onsets[l] = if self.events {
+                        scenario.impulse_onsets(after.0[l], t.0[l])
+                    } else {
+                        0
+                    };
                 }
             }
             return;
@@ -477,7 +486,9 @@ impl<const L: usize> DisturbanceLanes<L> {
                     let v = term.sample(t.0[l]);
                     sum[0].0[l] += v[0];
                     sum[1].0[l] += v[1];
-                    counts[l] += term.onsets_in(after.0[l], t.0[l]);
+                    if self.events {
+                        counts[l] += term.onsets_in(after.0[l], t.0[l]);
+                    }
                 }
             }
         }
@@ -728,6 +739,8 @@ mod tests {
             assert_eq!(lanes.terms > 0, in_lanes, "{disturbance:?}");
             assert_eq!(lanes.impulses.map(|(k, _)| k), impulse_term);
             assert_eq!(lanes.sines.map(|(k, _)| k), sine_term);
+            // Only disturbances with impulse trains count onsets.
+            assert_eq!(lanes.events, has_impulses(&disturbance), "{disturbance:?}");
             let mut d = [Lanes::splat(7.0); 2];
             let mut onsets = [99; 4];
             let mut events = 0;
@@ -784,6 +797,14 @@ mod tests {
             for (s, a) in lanes_of.iter().zip(&alone) {
                 assert_eq!(state(s), state(a));
             }
+        }
+    }
+
+    fn has_impulses(config: &DisturbanceConfig) -> bool {
+        match config {
+            DisturbanceConfig::Impulses(_) => true,
+            DisturbanceConfig::Sum { terms } => terms.iter().any(has_impulses),
+            _ => false,
         }
     }
 
