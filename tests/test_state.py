@@ -161,6 +161,37 @@ def test_vector_snapshots_move_between_batches_and_touch_no_other_environment() 
         assert np.array_equal(vec.state_of(i), before[i])
 
 
+def test_a_snapshot_taken_as_an_episode_ends_carries_its_next_step_autoreset() -> None:
+    vec = TrackingVectorEnv(2, **VARIED)  # next-step autoreset
+    steps = vec.episode_steps
+    vec.reset(seed=4)
+    for k in range(steps - 1):
+        vec.step(actions(k, (2, 2)))
+        assert not vec.get_state(1).reset_pending
+    *_, truncated, _ = vec.step(actions(steps - 1, (2, 2)))
+    assert truncated.all()
+    state = vec.get_state(1)
+    assert state.reset_pending
+    other = TrackingVectorEnv(2, **VARIED)
+    other.reset(seed=9)
+    other.set_state(0, state)
+    assert other.get_state(0).reset_pending and not other.get_state(1).reset_pending
+    # Both continue with the autoreset: reward 0, the step's infos masked out.
+    obs, rewards, _, _, infos = vec.step(actions(steps, (2, 2)))
+    obs_other, rewards_other, _, _, infos_other = other.step(actions(steps, (2, 2)))
+    assert rewards[1] == rewards_other[0] == 0.0
+    assert not infos["_tracking_error"][1] and not infos_other["_tracking_error"][0]
+    assert infos_other["_tracking_error"][1]
+    assert np.array_equal(obs[1], obs_other[0])
+    assert not other.get_state(0).reset_pending
+    # Without next-step autoreset no step resets it: nothing is pending.
+    same_step = TrackingVectorEnv(2, autoreset_mode="same_step", **VARIED)
+    same_step.reset(seed=4)
+    for k in range(steps):
+        *_, truncated, _ = same_step.step(actions(k, (2, 2)))
+    assert truncated.all() and not same_step.get_state(1).reset_pending
+
+
 def test_snapshots_of_another_configuration_or_not_snapshots_are_refused() -> None:
     env = TrackingEnv(**VARIED)
     env.reset(seed=1)

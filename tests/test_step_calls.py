@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hydroarm import _native
-from hydroarm.envs import DIVERGED, REWARD_TERMS, native_batch
+from hydroarm.envs import DIVERGED, METRIC_NAMES, REWARD_TERMS, native_batch
 
 SHORT: dict[str, Any] = {"duration": 0.3, "control": "residual"}  # 30 steps of 100 ticks
 
@@ -31,20 +31,36 @@ def test_step_single_returns_what_step_writes_in_new_objects() -> None:
     env, twin = _pair(1)
     buffers = twin.buffers()
     rng = np.random.default_rng(0)
+    infos: list[dict[str, Any]] = []
     for _ in range(40):  # past the end of an episode (30 steps)
         action = _actions(rng, 1)
-        obs, reward, terminated, truncated, terms, diverged = env.step_single(action[0])
+        obs, reward, terminated, truncated, info = env.step_single(action[0])
         twin.step(action)
         assert np.array_equal(obs, buffers["obs"][0]) and obs.dtype == np.float32
         assert not np.shares_memory(obs, env.buffers()["obs"])
         assert reward == buffers["rewards"][0]
         assert (terminated, truncated) == (buffers["terminated"][0], buffers["truncated"][0])
-        assert terms == tuple(buffers["reward_terms"][0])
-        assert diverged == buffers["diverged"][0]
+        assert list(info) == [*REWARD_TERMS, "diverged"]
+        assert [info[name] for name in REWARD_TERMS] == list(buffers["reward_terms"][0])
+        assert info["diverged"] == DIVERGED[buffers["diverged"][0]]
         assert isinstance(reward, float) and isinstance(terminated, bool)
+        assert all(type(info[name]) is float for name in REWARD_TERMS)
+        infos.append(info)
         if terminated or truncated:
             env.reset()
             twin.reset()
+    # Every step's info is a dict of its own.
+    assert len({id(info) for info in infos}) == len(infos)
+
+
+def test_a_diverged_environment_is_named_in_the_info_of_a_single_step() -> None:
+    huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e4, 1e4]}}
+    env, _ = _pair(1, **huge)
+    for _ in range(50):
+        _, _, terminated, _, info = env.step_single(np.zeros(2))
+        if terminated:
+            break
+    assert terminated and info["diverged"] == "max_error"
 
 
 def test_step_vector_infos_mask_the_environments_only_reset() -> None:
@@ -60,13 +76,14 @@ def test_step_vector_infos_mask_the_environments_only_reset() -> None:
             twin.reset(mask=[True, False, False])
             waiting[0] = False
         actions = _actions(rng, 3)
-        obs, rewards, terminated, truncated, infos, ended, any_ended = env.step_vector(actions)
+        obs, rewards, terminated, truncated, infos = env.step_vector(actions)
         twin.step(actions)
+        ended = terminated | truncated
         assert np.array_equal(obs, buffers["obs"]) and obs.shape == (3, env.obs_dim)
         assert np.array_equal(rewards, buffers["rewards"])
         assert np.array_equal(terminated, buffers["terminated"])
         assert np.array_equal(truncated, buffers["truncated"])
-        assert np.array_equal(ended, terminated | truncated) and any_ended == ended.any()
+        assert [env.awaiting_reset(i) for i in range(3)] == list(ended)
         for k_term, name in enumerate(REWARD_TERMS):
             assert np.array_equal(infos[name], buffers["reward_terms"][:, k_term])
         assert list(infos["diverged"]) == [DIVERGED[c] for c in buffers["diverged"]]
@@ -98,12 +115,12 @@ def test_a_diverged_environment_is_named_in_the_vector_infos() -> None:
     huge = {"disturbance": {"kind": "sines", "count": 1, "amplitude": [1e4, 1e4]}}
     env, _ = _pair(2, **huge)
     for _ in range(50):
-        _, _, terminated, _, infos, _, _ = env.step_vector(np.zeros((2, 2)))
+        _, _, terminated, _, infos = env.step_vector(np.zeros((2, 2)))
         if terminated.any():
             break
     assert terminated.all() and list(infos["diverged"]) == ["max_error"] * 2
     # The array of names is this step's; the shared one of "" was not changed.
-    _, _, _, _, after, _, _ = env.step_vector(np.zeros((2, 2)))
+    _, _, _, _, after = env.step_vector(np.zeros((2, 2)))
     assert list(after["diverged"]) == ["", ""] and not after["_diverged"].any()
 
 
@@ -120,3 +137,22 @@ def test_step_single_needs_a_batch_of_one_and_checks_the_action() -> None:
     with pytest.raises(_native.ActionError, match=r"must have shape \(2, 2\), got shape \(2,\)"):
         env.step_vector(np.zeros(2))
     assert single.get_state(0) == state
+
+
+def test_episode_metrics_arrays_fill_the_rows_of_the_mask() -> None:
+    env, _ = _pair(3, autoreset="disabled")
+    for _ in range(30):  # to the end of the 30-step episodes
+        env.step(np.zeros((3, 2)))
+    mask = np.array([True, False, True])
+    arrays = env.episode_metrics_arrays(mask)
+    for i in range(3):
+        metrics = env.episode_metrics(i)
+        for name in METRIC_NAMES:
+            expected = metrics[name] if mask[i] else [0.0, 0.0]
+            np.testing.assert_equal(list(arrays[name][i]), expected)
+            assert np.array_equal(arrays[f"_{name}"], mask)
+            assert arrays[f"_{name}"] is not mask
+    assert set(arrays) == {k for name in METRIC_NAMES for k in (name, f"_{name}")}
+    with pytest.raises(ValueError, match=r"mask must have shape \(3,\), got shape \(2,\)"):
+        env.episode_metrics_arrays(np.ones(2, dtype=bool))
+

@@ -10,9 +10,9 @@
 //! the actions into its own buffer (float32 widened exactly), releases the
 //! GIL, and writes into those arrays, which Python sees as they are.
 //! `step_single` and `step_vector`, behind `TrackingEnv.step` and
-//! `TrackingVectorEnv.step`, also return the step's outcome as new objects
-//! (and the vector infos with their masks), so that the Gymnasium layers do
-//! no numpy work of their own per call.
+//! `TrackingVectorEnv.step`, also return the step's outcome as new objects in
+//! Gymnasium's form, the infos (and the vector infos' masks) included, so
+//! that the Gymnasium layers do no numpy work of their own per call.
 
 use std::time::Instant;
 
@@ -22,8 +22,10 @@ use hydroarm_env::{
     Evaluation, Metrics, NamedValues, Outputs, VecEnv, MEAN_ERROR_FEATURE, OBSERVATION_FEATURES,
     PRIVILEGED_FEATURES, REWARD_TERMS,
 };
+use numpy::ndarray::{Dimension, IntoDimension};
 use numpy::{
-    PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyFixedUnicode, PyUntypedArrayMethods,
+    PyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyFixedUnicode, PyReadonlyArray1,
+    PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -231,16 +233,16 @@ macro_rules! py_vec_env {
 
         impl PyVecEnv {
             /// Wraps `env`, allocating its output arrays once.
-            fn wrap(py: Python<'_>, env: VecEnv, config: String) -> Self {
+            fn wrap(py: Python<'_>, env: VecEnv, config: String) -> PyResult<Self> {
                 let (n, d) = (env.num_envs(), env.obs_dim());
                 let shape = |width: usize, matrix: bool| if matrix { vec![n, width] } else { vec![n] };
-                Self {
+                Ok(Self {
                     $($name: PyArrayDyn::<$ty>::zeros(py, shape(($width)(d), $matrix), false).unbind(),)*
                     actions: Vec::with_capacity(n * env.action_dim()),
-                    info_keys: InfoKeys::new(py, n),
+                    info_keys: InfoKeys::new(py, n)?,
                     env,
                     config,
-                }
+                })
             }
 
             /// Every output array by name.
@@ -305,14 +307,26 @@ fn copy_actions<T: numpy::Element + Copy>(
     Ok(())
 }
 
-/// What `step_single` returns.
+/// A new C-ordered array of shape `dims` whose elements `fill` writes.
+fn new_array<'py, T: numpy::Element, D: Dimension>(
+    py: Python<'py>,
+    dims: impl IntoDimension<Dim = D>,
+    fill: impl FnOnce(&mut [T]),
+) -> PyResult<Bound<'py, PyArray<T, D>>> {
+    // SAFETY: the new array is filled before it is returned.
+    let array = unsafe { PyArray::<T, D>::new(py, dims, false) };
+    // SAFETY: nothing else refers to the array yet.
+    fill(unsafe { array.as_slice_mut() }.map_err(|e| buffer_error("a new array", e))?);
+    Ok(array)
+}
+
+/// What `step_single` returns: Gymnasium's `step` tuple.
 type SingleStep<'py> = (
     Bound<'py, PyArray1<f32>>,
     f64,
     bool,
     bool,
-    (f64, f64, f64, f64),
-    u8,
+    Bound<'py, PyDict>,
 );
 
 /// What `step_vector` returns.
@@ -322,8 +336,6 @@ type VectorStep<'py> = (
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyDict>,
-    Bound<'py, PyArray1<bool>>,
-    bool,
 );
 
 /// The info keys of the unweighted reward terms, in the order of the
@@ -343,11 +355,22 @@ struct InfoKeys {
     diverged: Py<PyString>,
     diverged_mask: Py<PyString>,
     divergence_names: [DivergenceName; DIVERGENCE_NAMES.len()],
-    /// Every `_` mask when every environment stepped: `true` everywhere.
-    all_stepped: Py<PyArray1<bool>>,
-    /// `diverged` when no environment diverged: `""` everywhere.
-    none_diverged: Py<PyArray1<DivergenceName>>,
+    /// `info["diverged"]` of `step_single` by code.
+    divergence_strings: [Py<PyString>; DIVERGENCE_NAMES.len()],
+    /// The infos of a step in which every environment stepped and none
+    /// diverged, with `None` for the reward terms: a step copies it. Its
+    /// masks are one read-only array, `true` everywhere, and `diverged` a
+    /// read-only array of `""`.
+    common: Py<PyDict>,
+    /// The keys of the episode metrics' arrays and of their masks.
+    metrics: [(Py<PyString>, Py<PyString>); METRICS],
+    episode_metrics: Py<PyString>,
+    episode_metrics_mask: Py<PyString>,
 }
+
+/// The number of episode metrics: the length of [`Metrics::entries`]' array
+/// (which `episode_metrics_arrays`' types check).
+const METRICS: usize = 21;
 
 /// Makes `array` read-only, as `ndarray.setflags(write=False)` does.
 fn read_only<'py, T: numpy::Element>(array: Bound<'py, PyArray1<T>>) -> Bound<'py, PyArray1<T>> {
@@ -359,19 +382,69 @@ fn read_only<'py, T: numpy::Element>(array: Bound<'py, PyArray1<T>>) -> Bound<'p
 }
 
 impl InfoKeys {
-    fn new(py: Python<'_>, num_envs: usize) -> Self {
+    fn new(py: Python<'_>, num_envs: usize) -> PyResult<Self> {
         let key = |name: &str| PyString::intern(py, name).unbind();
         let none = divergence_name(DIVERGENCE_NAMES[0]);
-        Self {
-            all_stepped: read_only(PyArray1::from_vec(py, vec![true; num_envs])).unbind(),
-            none_diverged: read_only(PyArray1::from_vec(py, vec![none; num_envs])).unbind(),
-            terms: REWARD_TERM_NAMES.map(key),
-            term_masks: REWARD_TERM_NAMES.map(|name| key(&format!("_{name}"))),
-            diverged: key("diverged"),
-            diverged_mask: key("_diverged"),
-            divergence_names: DIVERGENCE_NAMES.map(divergence_name),
+        let all_stepped = read_only(PyArray1::from_vec(py, vec![true; num_envs]));
+        let none_diverged = read_only(PyArray1::from_vec(py, vec![none; num_envs]));
+        let terms = REWARD_TERM_NAMES.map(key);
+        let term_masks = REWARD_TERM_NAMES.map(|name| key(&format!("_{name}")));
+        let (diverged, diverged_mask) = (key("diverged"), key("_diverged"));
+        let common = PyDict::new(py);
+        for (name, mask) in terms.iter().zip(&term_masks) {
+            common.set_item(name.bind(py), py.None())?;
+            common.set_item(mask.bind(py), &all_stepped)?;
         }
+        common.set_item(diverged.bind(py), &none_diverged)?;
+        common.set_item(diverged_mask.bind(py), &all_stepped)?;
+        Ok(Self {
+            common: common.unbind(),
+            terms,
+            term_masks,
+            diverged,
+            diverged_mask,
+            divergence_names: DIVERGENCE_NAMES.map(divergence_name),
+            divergence_strings: DIVERGENCE_NAMES.map(key),
+            metrics: Metrics::default()
+                .entries()
+                .map(|(name, _)| (key(name), key(&format!("_{name}")))),
+            episode_metrics: key("episode_metrics"),
+            episode_metrics_mask: key("_episode_metrics"),
+        })
     }
+}
+
+/// An episode's metrics by name, as [`Metrics::entries`] gives them.
+type MetricEntries = [(&'static str, [f64; 2]); METRICS];
+
+/// The last finished episode's metrics of the environments of `mask` in
+/// Gymnasium's vector form (see `PyVecEnv::episode_metrics_arrays`).
+fn episode_metrics_arrays<'py>(
+    py: Python<'py>,
+    env: &VecEnv,
+    keys: &InfoKeys,
+    mask: &[bool],
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = mask.len();
+    let finished: Vec<(usize, MetricEntries)> = (0..n)
+        .filter(|&i| mask[i])
+        .map(|i| (i, env.episode_metrics(i).entries()))
+        .collect();
+    let out = PyDict::new(py);
+    for (k, (name, mask_name)) in keys.metrics.iter().enumerate() {
+        let values = new_array(py, [n, 2], |v| {
+            v.fill(0.0);
+            for (i, entries) in &finished {
+                v[2 * i..2 * i + 2].copy_from_slice(&entries[k].1);
+            }
+        })?;
+        out.set_item(name.bind(py), values)?;
+        out.set_item(
+            mask_name.bind(py),
+            new_array(py, n, |m| m.copy_from_slice(mask))?,
+        )?;
+    }
+    Ok(out)
 }
 
 /// `name` as an entry of the `diverged` info array.
@@ -467,7 +540,7 @@ impl PyVecEnv {
         let config: EnvConfig = merged(base, patch_json)?;
         let resolved = to_json(&config).to_string();
         let env = VecEnv::new(config, num_envs).map_err(NativeError::from)?;
-        Ok(Self::wrap(py, env, resolved))
+        Self::wrap(py, env, resolved)
     }
 
     /// Resets the environments selected by `mask` (all if None); see the
@@ -498,10 +571,10 @@ impl PyVecEnv {
     }
 
     /// Steps a batch of one environment with `action` of shape `(action_dim,)`
-    /// and returns its outcome as new objects: `(obs, reward, terminated,
-    /// truncated, reward_terms, diverged)`, with `obs` a new float32 array,
-    /// `reward_terms` a tuple in `REWARD_TERM_NAMES` order and `diverged` an
-    /// index of `DIVERGENCE_NAMES`. The output arrays are written as by `step`.
+    /// and returns Gymnasium's `(obs, reward, terminated, truncated, info)` as
+    /// new objects: `obs` a float32 array, `info` a dict of the reward terms
+    /// (`REWARD_TERM_NAMES`) and `diverged` (its `DIVERGENCE_NAMES` entry).
+    /// The output arrays are written as by `step`.
     fn step_single<'py>(
         slf: &Bound<'py, Self>,
         action: &Bound<'py, PyAny>,
@@ -516,25 +589,36 @@ impl PyVecEnv {
         }
         let shape = [this.env.action_dim()];
         this.step_with(py, action, &shape)?;
+        let keys = &this.info_keys;
+        let info = PyDict::new(py);
         let terms = output(&this.reward_terms, py, "reward_terms")?;
+        for (name, &value) in keys.terms.iter().zip(terms) {
+            info.set_item(name.bind(py), value)?;
+        }
+        let code = output(&this.diverged, py, "diverged")?[0];
+        info.set_item(
+            keys.diverged.bind(py),
+            keys.divergence_strings[usize::from(code)].bind(py),
+        )?;
+        let obs = output(&this.obs, py, "obs")?;
         Ok((
-            PyArray1::from_slice(py, output(&this.obs, py, "obs")?),
+            new_array(py, obs.len(), |a| a.copy_from_slice(obs))?,
             output(&this.rewards, py, "rewards")?[0],
             output(&this.terminated, py, "terminated")?[0],
             output(&this.truncated, py, "truncated")?[0],
-            (terms[0], terms[1], terms[2], terms[3]),
-            output(&this.diverged, py, "diverged")?[0],
+            info,
         ))
     }
 
     /// Steps every environment with `actions` of shape `(num_envs,
     /// action_dim)` and returns the outcome as new arrays in Gymnasium's
-    /// vector form: `(obs, rewards, terminated, truncated, infos, ended,
-    /// any_ended)`. `infos` holds every reward term and `diverged` (its
-    /// `DIVERGENCE_NAMES` entry), each with its `_` mask: the environments
-    /// stepped, i.e. not only reset by this call. The masks are one read-only
-    /// array, the batch's own while every environment steps; so is
-    /// `diverged` while none diverges. `ended` is `terminated | truncated`.
+    /// vector form: `(obs, rewards, terminated, truncated, infos)`. `infos`
+    /// holds every reward term and `diverged` (its `DIVERGENCE_NAMES` entry),
+    /// each with its `_` mask: the environments stepped, i.e. not only reset
+    /// by this call. The masks are one read-only array, the batch's own while
+    /// every environment steps; so is `diverged` while none diverges. When an
+    /// episode ended, `infos["episode_metrics"]` is `episode_metrics_arrays`
+    /// of the ended environments, with `infos["_episode_metrics"]` their mask.
     /// The output arrays are written as by `step`.
     fn step_vector<'py>(
         slf: &Bound<'py, Self>,
@@ -544,64 +628,91 @@ impl PyVecEnv {
         let mut this = write(slf)?;
         let n = this.env.num_envs();
         let shape = [n, this.env.action_dim()];
-        let stepped: Vec<bool> = (0..n).map(|i| !this.env.awaiting_reset(i)).collect();
-        this.step_with(py, actions, &shape)?;
-        let terminated = output(&this.terminated, py, "terminated")?;
-        let truncated = output(&this.truncated, py, "truncated")?;
-        let ended: Vec<bool> = terminated
-            .iter()
-            .zip(truncated)
-            .map(|(&a, &b)| a | b)
-            .collect();
-        let any_ended = ended.contains(&true);
-        let infos = PyDict::new(py);
-        let keys = &this.info_keys;
         // One read-only mask for every key: the shared one when every
-        // environment stepped (the common case), else this step's.
-        let mask = if stepped.iter().all(|&s| s) {
-            keys.all_stepped.bind(py).clone()
+        // environment steps (the common case), else this step's.
+        let partial = if (0..n).all(|i| !this.env.awaiting_reset(i)) {
+            None
         } else {
-            read_only(PyArray1::from_vec(py, stepped))
+            let env = &this.env;
+            Some(read_only(new_array(py, n, |m| {
+                for (i, stepped) in m.iter_mut().enumerate() {
+                    *stepped = !env.awaiting_reset(i);
+                }
+            })?))
         };
+        this.step_with(py, actions, &shape)?;
+        let keys = &this.info_keys;
+        // The common step's infos, copied: only the values that differ are set.
+        let infos = keys.common.bind(py).copy()?;
         let terms = output(&this.reward_terms, py, "reward_terms")?;
-        for (k, (name, mask_name)) in keys.terms.iter().zip(&keys.term_masks).enumerate() {
-            let column: Vec<f64> = terms
-                .iter()
-                .skip(k)
-                .step_by(REWARD_TERMS)
-                .copied()
-                .collect();
-            infos.set_item(name.bind(py), PyArray1::from_vec(py, column))?;
-            infos.set_item(mask_name.bind(py), &mask)?;
+        for (k, name) in keys.terms.iter().enumerate() {
+            let column = new_array(py, n, |c| {
+                for (c, &t) in c.iter_mut().zip(terms.iter().skip(k).step_by(REWARD_TERMS)) {
+                    *c = t;
+                }
+            })?;
+            infos.set_item(name.bind(py), column)?;
+        }
+        if let Some(mask) = &partial {
+            for name in keys.term_masks.iter().chain([&keys.diverged_mask]) {
+                infos.set_item(name.bind(py), mask)?;
+            }
         }
         let codes = output(&this.diverged, py, "diverged")?;
-        if codes.iter().all(|&code| code == 0) {
-            infos.set_item(keys.diverged.bind(py), keys.none_diverged.bind(py))?;
-        } else {
-            let names: Vec<DivergenceName> = codes
-                .iter()
-                .map(|&code| keys.divergence_names[usize::from(code)])
-                .collect();
-            infos.set_item(keys.diverged.bind(py), PyArray1::from_vec(py, names))?;
+        if codes.iter().any(|&code| code != 0) {
+            let names = new_array(py, n, |names| {
+                for (name, &code) in names.iter_mut().zip(codes) {
+                    *name = keys.divergence_names[usize::from(code)];
+                }
+            })?;
+            infos.set_item(keys.diverged.bind(py), names)?;
         }
-        infos.set_item(keys.diverged_mask.bind(py), &mask)?;
-        let obs_dim = this.env.obs_dim();
+        let terminated = output(&this.terminated, py, "terminated")?;
+        let truncated = output(&this.truncated, py, "truncated")?;
+        if terminated.iter().zip(truncated).any(|(&a, &b)| a | b) {
+            let ended: Vec<bool> = terminated
+                .iter()
+                .zip(truncated)
+                .map(|(&a, &b)| a | b)
+                .collect();
+            let metrics = episode_metrics_arrays(py, &this.env, keys, &ended)?;
+            infos.set_item(keys.episode_metrics.bind(py), metrics)?;
+            infos.set_item(
+                keys.episode_metrics_mask.bind(py),
+                new_array(py, n, |m| m.copy_from_slice(&ended))?,
+            )?;
+        }
         let obs = output(&this.obs, py, "obs")?;
-        // SAFETY: the new array is filled before it is returned.
-        let obs_array = unsafe { PyArray2::<f32>::new(py, [n, obs_dim], false) };
-        // SAFETY: nothing else refers to the array yet.
-        unsafe { obs_array.as_slice_mut() }
-            .map_err(|e| buffer_error("obs", e))?
-            .copy_from_slice(obs);
+        let rewards = output(&this.rewards, py, "rewards")?;
         Ok((
-            obs_array,
-            PyArray1::from_slice(py, output(&this.rewards, py, "rewards")?),
-            PyArray1::from_slice(py, terminated),
-            PyArray1::from_slice(py, truncated),
+            new_array(py, [n, this.env.obs_dim()], |o| o.copy_from_slice(obs))?,
+            new_array(py, n, |r| r.copy_from_slice(rewards))?,
+            new_array(py, n, |t| t.copy_from_slice(terminated))?,
+            new_array(py, n, |t| t.copy_from_slice(truncated))?,
             infos,
-            PyArray1::from_vec(py, ended),
-            any_ended,
         ))
+    }
+
+    /// The last finished episode's metrics of the environments of `mask`
+    /// (a bool array of shape `(num_envs,)`) in Gymnasium's vector form: a
+    /// dict of one `(num_envs, 2)` float64 array per metric, zero in the rows
+    /// outside `mask`, each with its own `_` mask, a copy of `mask`.
+    fn episode_metrics_arrays<'py>(
+        slf: &Bound<'py, Self>,
+        mask: PyReadonlyArray1<'py, bool>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let this = read(slf)?;
+        let mask = mask.as_slice()?;
+        check_shape("mask", &[mask.len()], &[this.env.num_envs()])?;
+        episode_metrics_arrays(slf.py(), &this.env, &this.info_keys, mask)
+    }
+
+    /// Whether environment `index`'s episode ended and its next step resets
+    /// it (`autoreset = "next_step"`) or refuses to run (`"disabled"`).
+    fn awaiting_reset(slf: &Bound<'_, Self>, index: usize) -> PyResult<bool> {
+        let this = read(slf)?;
+        this.check_index(index)?;
+        Ok(this.env.awaiting_reset(index))
     }
 
     /// The metrics of environment `index`'s last finished episode.

@@ -16,8 +16,6 @@ from hydroarm import _native
 from hydroarm._native import ConfigError, PlantParams
 from hydroarm.envs.common import (
     _RENDER_MODES,
-    DIVERGED,
-    REWARD_TERMS,
     EnvState,
     RenderState,
     _check_render,
@@ -379,22 +377,16 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
         self, action: NDArray[Any]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Advances ``frame_skip`` control ticks with ``action`` held."""
-        native = self._native
         if type(action) is not np.ndarray or action.dtype.kind not in "biuf":
             action = check_actions(action, self._action_shape)
-        obs, reward, terminated, truncated, terms, diverged = native.step_single(action)
-        info: dict[str, Any] = {
-            REWARD_TERMS[0]: terms[0],
-            REWARD_TERMS[1]: terms[1],
-            REWARD_TERMS[2]: terms[2],
-            REWARD_TERMS[3]: terms[3],
-            "diverged": DIVERGED[diverged],
-        }
-        if terminated or truncated:
-            info["episode_metrics"] = _metrics(native.episode_metrics(0))
+        # (obs, reward, terminated, truncated, info), the info with the reward
+        # terms and "diverged" already in it.
+        step = self._native.step_single(action)
+        if step[2] or step[3]:
+            step[4]["episode_metrics"] = _metrics(self._native.episode_metrics(0))
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, truncated, info
+        return step
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override, unused-ignore]
         """The current frame (``"rgb_array"``), or shows it in a window (``"human"``)."""

@@ -19,7 +19,6 @@ from hydroarm._native import ConfigError, PlantParams
 from hydroarm.envs.common import (
     _DIVERGED_ARRAY,
     _RENDER_MODES,
-    METRIC_NAMES,
     REWARD_TERMS,
     EnvState,
     RenderState,
@@ -191,7 +190,6 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._seeded = np.zeros(self.num_envs, dtype=bool)
-        self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
     # -- the batch (see _NativeBatch) ------------------------------------------
 
@@ -306,7 +304,6 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         if unseeded.any():
             self._native.reset(mask=unseeded.tolist())
         self._seeded |= mask
-        self._autoreset &= ~mask
         if self.render_mode == "human":
             self.render()
         return self._outputs.obs.copy(), {
@@ -329,18 +326,13 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             actions = check_actions(actions, self._action_shape)
         if mode is not _SAME_STEP:
             # The arrays and infos come new from the native step, with the
-            # masks of the environments it stepped (not only reset).
-            obs, rewards, terminated, truncated, infos, ended, any_ended = native.step_vector(
-                actions
-            )
-            if mode is _NEXT_STEP:
-                self._autoreset = ended
-            if any_ended:
-                infos["episode_metrics"] = self._episode_metrics(ended)
-                infos["_episode_metrics"] = ended.copy()
+            # masks of the environments it stepped (not only reset) and the
+            # ended episodes' metrics; the native batch holds which
+            # environments the next step resets.
+            result = native.step_vector(actions)
             if self.render_mode == "human":
                 self.render()
-            return obs, rewards, terminated, truncated, infos
+            return result
         # Same-step autoreset: the final observations and infos of the
         # episodes that ended beside the new episodes' first ones.
         native.step(actions)
@@ -355,7 +347,7 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             for i in np.flatnonzero(ended):
                 final_obs[i] = out.final_obs[i].copy()
             final_info = self._step_info(ended)
-            final_info["episode_metrics"] = self._episode_metrics(ended)
+            final_info["episode_metrics"] = native.episode_metrics_arrays(ended)
             final_info["_episode_metrics"] = ended.copy()
             infos["final_obs"], infos["_final_obs"] = final_obs, ended.copy()
             infos["final_info"], infos["_final_info"] = final_info, ended.copy()
@@ -376,22 +368,12 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
         info["_diverged"] = mask
         return info
 
-    def _episode_metrics(self, ended: NDArray[np.bool_]) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        arrays = {name: np.zeros((self.num_envs, 2)) for name in METRIC_NAMES}
-        for i in np.flatnonzero(ended):
-            metrics = self._native.episode_metrics(int(i))
-            for name in METRIC_NAMES:
-                arrays[name][i] = metrics[name]
-        for name in METRIC_NAMES:
-            out[name], out[f"_{name}"] = arrays[name], ended.copy()
-        return out
-
     def get_state(self, index: int) -> EnvState:
         """A snapshot of environment ``index``: everything its future depends on
         (see :class:`EnvState`). :meth:`set_state` continues from it bit for bit,
         here or in another environment of the same configuration."""
-        return EnvState(self._native.get_state(index), bool(self._autoreset[index]))
+        pending = self.autoreset_mode is _NEXT_STEP and self._native.awaiting_reset(index)
+        return EnvState(self._native.get_state(index), pending)
 
     def set_state(self, index: int, state: EnvState) -> NDArray[np.float32]:
         """Puts environment ``index`` in ``state`` (from :meth:`get_state` of this
@@ -406,9 +388,6 @@ class TrackingVectorEnv(_NativeBatch, VectorEnv[NDArray[np.float32], NDArray[Any
             raise TypeError(f"state must be an EnvState from get_state(), got {state!r}")
         self._native.set_state(index, state.native)
         self._seeded[index] = True
-        self._autoreset[index] = (
-            state.reset_pending and self.autoreset_mode == AutoresetMode.NEXT_STEP
-        )
         obs: NDArray[np.float32] = self._outputs.obs[index].copy()
         return obs
 
