@@ -156,3 +156,36 @@ def test_episode_metrics_arrays_fill_the_rows_of_the_mask() -> None:
     with pytest.raises(ValueError, match=r"mask must have shape \(3,\), got shape \(2,\)"):
         env.episode_metrics_arrays(np.ones(2, dtype=bool))
 
+
+# numpy's own descriptors, their byte-swapped twins, descriptors equal to
+# numpy's own but other objects (with metadata), and a dtype numpy converts.
+ACTION_DTYPES: list[Any] = [
+    "<f4",
+    ">f4",
+    np.dtype("f4", metadata={"unit": "N m"}),
+    "<f8",
+    ">f8",
+    np.dtype("f8", metadata={"unit": "N m"}),
+    "int64",
+]
+
+
+@pytest.mark.parametrize("dtype", ACTION_DTYPES)
+@pytest.mark.parametrize("layout", ["C", "F", "strided"])
+def test_actions_of_any_layout_and_byte_order_step_as_their_values(dtype: Any, layout: str) -> None:
+    env, twin = _pair(3)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        values = np.round(_actions(rng, 3).astype(np.float64) * 4) / 4  # exact in every dtype
+        if dtype == "int64":
+            values = np.sign(values)
+        actions = values.astype(dtype)
+        if layout == "F":
+            actions = np.asfortranarray(actions)
+        elif layout == "strided":
+            actions = np.repeat(actions, 2, axis=0)[::2]
+        assert np.array_equal(actions, values) and actions.dtype == np.dtype(dtype)
+        assert actions.dtype.metadata == np.dtype(dtype).metadata
+        env.step(actions)
+        twin.step(np.ascontiguousarray(values, dtype=np.float64))
+        assert np.array_equal(env.buffers()["obs"], twin.buffers()["obs"])

@@ -24,8 +24,8 @@ use hydroarm_env::{
 };
 use numpy::ndarray::{Dimension, IntoDimension};
 use numpy::{
-    PyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyFixedUnicode, PyReadonlyArray1,
-    PyUntypedArrayMethods,
+    PyArray, PyArray1, PyArray2, PyArrayDescr, PyArrayDyn, PyArrayMethods, PyFixedUnicode,
+    PyReadonlyArray1, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -228,6 +228,9 @@ macro_rules! py_vec_env {
             actions: Vec<f64>,
             /// The keys of `step_vector`'s infos, made once.
             info_keys: InfoKeys,
+            /// numpy's float32 and float64 descriptors, which the actions'
+            /// arrays usually have.
+            action_dtypes: [Py<PyArrayDescr>; 2],
             $($(#[$doc])* $name: Py<PyArrayDyn<$ty>>,)*
         }
 
@@ -240,6 +243,7 @@ macro_rules! py_vec_env {
                     $($name: PyArrayDyn::<$ty>::zeros(py, shape(($width)(d), $matrix), false).unbind(),)*
                     actions: Vec::with_capacity(n * env.action_dim()),
                     info_keys: InfoKeys::new(py, n)?,
+                    action_dtypes: [numpy::dtype::<f32>(py).unbind(), numpy::dtype::<f64>(py).unbind()],
                     env,
                     config,
                 })
@@ -299,11 +303,22 @@ fn copy_actions<T: numpy::Element + Copy>(
     shape: &[usize],
     widen: fn(T) -> f64,
 ) -> PyResult<()> {
-    let array = array
-        .try_readonly()
-        .map_err(|e| action_error(PyValueError::new_err(format!("actions: {e}"))))?;
     check_shape("actions", array.shape(), shape).map_err(action_error)?;
-    out.extend(array.as_array().iter().map(|&x| widen(x)));
+    // SAFETY: the elements are copied out here, under the GIL, before this
+    // call runs anything else. The only arrays this module writes through
+    // Rust are the batch's output buffers, and only afterwards (in
+    // `PyVecEnv::with_outputs`): one passed as the actions is read as it was.
+    // numpy's borrow tracking would cost a global lookup per call for no
+    // protection beyond this. A C-contiguous array is read as one slice,
+    // any other through its strides.
+    if array.is_c_contiguous() {
+        if let Ok(slice) = unsafe { array.as_slice() } {
+            out.extend(slice.iter().map(|&x| widen(x)));
+            return Ok(());
+        }
+    }
+    let view = unsafe { array.as_array() };
+    out.extend(view.iter().map(|&x| widen(x)));
     Ok(())
 }
 
@@ -847,7 +862,20 @@ impl PyVecEnv {
     /// or a non-finite value raises `ActionError` naming the element.
     fn read_actions(&mut self, actions: &Bound<'_, PyAny>, shape: &[usize]) -> PyResult<()> {
         self.actions.clear();
-        if let Ok(single) = actions.cast::<PyArrayDyn<f32>>() {
+        // numpy's own float32 and float64 descriptors are known by identity:
+        // its equivalence test (a cast lookup in a dict when the first guess
+        // fails) costs as much as reading the actions.
+        let dtype = actions.cast::<PyUntypedArray>().ok().map(|a| a.dtype());
+        let is = |known: &Py<PyArrayDescr>| dtype.as_ref().is_some_and(|d| d.is(known));
+        if is(&self.action_dtypes[0]) {
+            // SAFETY: the object is an array whose dtype is numpy's float32.
+            let single = unsafe { actions.cast_unchecked::<PyArrayDyn<f32>>() };
+            copy_actions(&mut self.actions, single, shape, f64::from)?;
+        } else if is(&self.action_dtypes[1]) {
+            // SAFETY: the object is an array whose dtype is numpy's float64.
+            let double = unsafe { actions.cast_unchecked::<PyArrayDyn<f64>>() };
+            copy_actions(&mut self.actions, double, shape, |x| x)?;
+        } else if let Ok(single) = actions.cast::<PyArrayDyn<f32>>() {
             copy_actions(&mut self.actions, single, shape, f64::from)?;
         } else if let Ok(double) = actions.cast::<PyArrayDyn<f64>>() {
             copy_actions(&mut self.actions, double, shape, |x| x)?;
