@@ -16,8 +16,9 @@ import pytest
 
 import hydroarm
 from hydroarm import PAPER_BASELINES, Plant, PlantParams, __version__
-from hydroarm.bench import TARGETS, BenchCell, BenchResult, grid, target_checks
+from hydroarm.bench import ENDLESS, TARGETS, BenchCell, BenchResult, grid, target_checks
 from hydroarm.cli import main, paper_disturbance, simulate_open_loop
+from hydroarm.envs import native_batch
 from hydroarm.plots import FIGURE_FILES
 from hydroarm.report import PAPER_TABLE4, _finite
 
@@ -223,6 +224,12 @@ def test_bench_quick_prints_every_cell(tmp_path: Path, capsys: pytest.CaptureFix
     for cell in data["cells"]:
         assert cell["calls"] > 0 and cell["seconds"] > 0.0
     assert {t["target"] for t in data["targets"]} == set(TARGETS.values())
+    # The per-call targets read their best-loop figures, not the cells.
+    assert set(data["per_call_us"]) == {"overhead", "make", "make_vec"}
+    assert all(us > 0.0 for us in data["per_call_us"].values())
+    measured = {t["target"]: t["measured"] for t in data["targets"]}
+    for key, us in data["per_call_us"].items():
+        assert measured[TARGETS[key]] == f"{us:.2f} µs (best loop)"
 
 
 def test_soak_samples_memory_counts_episodes_and_finds_no_non_finite_output(
@@ -268,6 +275,12 @@ def test_bench_targets_compare_each_cell_with_its_bound() -> None:
     peer = cell("envpool", 256, "acrobot", 1, 100.0)
     checks = {t: (m, ok) for t, m, ok in target_checks(BenchResult([*cells, peer], 1.0))}
     assert checks[TARGETS["vs_envpool"]] == ("1.0x", False)
+    # A best-loop figure stands for its target in place of the cell's mean.
+    best = {"overhead": 1.6, "make_vec": 2.5}
+    checks = {t: (m, ok) for t, m, ok in target_checks(BenchResult(cells, 1.0, per_call=best))}
+    assert checks[TARGETS["overhead"]] == ("1.60 µs (best loop)", False)
+    assert checks[TARGETS["make"]] == ("2.90 µs", True)
+    assert checks[TARGETS["make_vec"]] == ("2.50 µs (best loop)", True)
 
 
 def test_bench_per_call_prints_one_positive_figure_per_call(
@@ -284,3 +297,26 @@ def test_bench_per_call_prints_one_positive_figure_per_call(
         "native VecEnv.step N=256 residual (ns per env-step)",
     ]
     assert all(float(line.split()[-1]) > 0.0 for line in lines)
+
+
+def _steps_to_end(env: Any, limit: int) -> int | None:
+    """Zero-action steps of a reset batch of one until its episode ends, or None."""
+    env.reset(seed=0)
+    buffers, zero = env.buffers(), np.zeros((1, 2))
+    for k in range(1, limit + 1):
+        env.step(zero)
+        if buffers["terminated"][0] or buffers["truncated"][0]:
+            return k
+    return None
+
+
+@pytest.mark.parametrize("control", ["direct", "residual"])
+def test_the_per_call_episode_outlasts_the_loop(control: str) -> None:
+    endless = native_batch(1, "tracking", control=control, frame_skip=1, **ENDLESS)
+    assert _steps_to_end(endless, 5_000) is None  # 50 s
+    # Without the loose max_error, the zero-torque arm of the direct mode
+    # ends its episode within seconds: the loop would time its resets.
+    if control == "direct":
+        loose = {k: v for k, v in ENDLESS.items() if k != "max_error"}
+        default = native_batch(1, "tracking", control=control, frame_skip=1, **loose)
+        assert _steps_to_end(default, 5_000) is not None

@@ -9,8 +9,10 @@ the two Gymnasium surfaces users call (``gymnasium.make(...).unwrapped`` and
 pure-Python two-link arm ``Acrobot-v1`` (single env and ``SyncVectorEnv``) with
 pre-sampled random actions; and, when ``envpool`` is installed, its C++
 ``Acrobot-v1`` at N = 256 on one thread, alternated three times with hydroarm's
-N = 256, ``frame_skip = 1`` cell (best of each). :func:`format_bench` prints the
-table, the ratios and the targets. The numbers depend on the machine; tests
+N = 256, ``frame_skip = 1`` cell (best of each). The per-call targets are
+measured as they are defined, the best of five loops of 20,000 calls
+(:func:`per_call_targets`), not from the cells' means. :func:`format_bench`
+prints the table, the ratios and the targets. The numbers depend on the machine; tests
 never assert them.
 """
 
@@ -37,6 +39,7 @@ __all__ = [
     "best_us_per_call",
     "format_bench",
     "per_call",
+    "per_call_targets",
     "grid",
     "measure",
     "run_bench",
@@ -113,6 +116,11 @@ class BenchResult:
     cells: list[BenchCell]
     seconds_per_cell: float
     machine: dict[str, Any] = field(default_factory=dict)
+    per_call: dict[str, float] = field(default_factory=dict)
+    """The per-call targets' figures as the targets define them (µs, the best
+    of :data:`PER_CALL_REPEATS` loops of :data:`PER_CALL_CALLS` calls), by
+    :data:`TARGETS` key (``overhead``, ``make``, ``make_vec``); where one is
+    missing, its target reads the cell's mean over the run's wall time."""
 
     def find(
         self,
@@ -143,6 +151,7 @@ class BenchResult:
             "machine": self.machine,
             "seconds_per_cell": self.seconds_per_cell,
             "cells": cells,
+            "per_call_us": self.per_call,
             "ratios": [{"label": label, "value": value} for label, value in ratios(self)],
             "targets": [
                 {"target": text, "measured": measured, "met": met}
@@ -176,17 +185,25 @@ def measure(step: Callable[[], object], budget: float) -> tuple[int, float]:
     return calls, elapsed
 
 
+ENDLESS: dict[str, Any] = {"duration": 1e4, "max_error": 100.0}
+"""The per-call rows' episode: it outlasts any loop, so that no reset is timed.
+A reset builds the episode's random reference, which for 1e4 s costs far more
+than a step; the loosest ``max_error`` keeps the free arm of the direct mode
+(zero torque) from ending its episode by tracking error."""
+
+
 def _native_stepper(
-    num_envs: int, control: str, frame_skip: int, num_threads: int, duration: float | None = None
+    num_envs: int, control: str, frame_skip: int, num_threads: int, endless: bool = False
 ) -> Callable[[], object]:
-    """A reset native batch's ``step`` with zero float64 actions."""
+    """A reset native batch's ``step`` with zero float64 actions; ``endless``
+    with the episode of :data:`ENDLESS`."""
     patch: dict[str, Any] = {
         "control": control,
         "frame_skip": frame_skip,
         "num_threads": num_threads,
     }
-    if duration is not None:
-        patch["duration"] = duration
+    if endless:
+        patch.update(ENDLESS)
     env = _native.VecEnv(num_envs, to_native_json(patch))
     env.reset(seed=0)
     actions = np.zeros((num_envs, 2), dtype=np.float64)
@@ -241,7 +258,7 @@ def _bench_acrobot(num_envs: int | None, budget: float) -> BenchCell:
     return BenchCell("acrobot", num_envs, "sync-vector", 1, 1, calls, seconds)
 
 
-SURFACE_KWARGS: dict[str, Any] = {"frame_skip": 1, "control": "residual", "duration": 1e4}
+SURFACE_KWARGS: dict[str, Any] = {"frame_skip": 1, "control": "residual", **ENDLESS}
 """The Gymnasium surfaces' configuration in the benchmarks: N = 1, one tick per
 step, residual control, an episode that outlasts any budget (no reset is timed)."""
 
@@ -294,7 +311,31 @@ PER_CALL_NUM_ENVS = 256
 """The batch of the per-call table's ``frame_skip = 1`` row (µs per env-step)."""
 
 
-def per_call(calls: int = 20_000, repeats: int = 5) -> list[tuple[str, float]]:
+PER_CALL_CALLS = 20_000
+PER_CALL_REPEATS = 5
+"""The per-call targets' measure: the best of this many loops of
+:data:`PER_CALL_CALLS` calls each."""
+
+
+def per_call_targets(
+    calls: int = PER_CALL_CALLS, repeats: int = PER_CALL_REPEATS
+) -> dict[str, float]:
+    """The per-call targets' figures (µs per ``step`` call at N = 1,
+    ``frame_skip = 1``, residual control, an episode of :data:`ENDLESS`): the
+    native batch's, ``gymnasium.make(...).unwrapped``'s and
+    ``gymnasium.make_vec(..., num_envs=1)``'s, by :data:`TARGETS` key."""
+    native = _native_stepper(1, "residual", 1, 1, endless=True)
+    out = {"overhead": best_us_per_call(native, calls, repeats)}
+    keys = {"gymnasium-make": "make", "gymnasium-make-vec": "make_vec"}
+    for backend, step, close in _surface_steppers():
+        out[keys[backend]] = best_us_per_call(step, calls, repeats)
+        close()
+    return out
+
+
+def per_call(
+    calls: int = PER_CALL_CALLS, repeats: int = PER_CALL_REPEATS
+) -> list[tuple[str, float]]:
     """The per-call table: µs per ``step`` call at ``frame_skip = 1`` of the native
     batch of one (residual and direct control), of the two Gymnasium surfaces,
     and ns per env-step of a native batch of :data:`PER_CALL_NUM_ENVS` (residual,
@@ -302,7 +343,7 @@ def per_call(calls: int = 20_000, repeats: int = 5) -> list[tuple[str, float]]:
     them for the batch). Run it under two builds alternately to compare them."""
     rows = []
     for control in CONTROLS:
-        step = _native_stepper(1, control, 1, 1, duration=1e4)
+        step = _native_stepper(1, control, 1, 1, endless=True)
         rows.append(
             (f"native VecEnv.step N=1 {control} (µs)", best_us_per_call(step, calls, repeats))
         )
@@ -310,7 +351,7 @@ def per_call(calls: int = 20_000, repeats: int = 5) -> list[tuple[str, float]]:
         rows.append((f"{backend} step (µs)", best_us_per_call(step, calls, repeats)))
         close()
     n = PER_CALL_NUM_ENVS
-    step = _native_stepper(n, "residual", 1, 1, duration=1e4)
+    step = _native_stepper(n, "residual", 1, 1, endless=True)
     us = best_us_per_call(step, max(calls // 10, 1), repeats)
     rows.append((f"native VecEnv.step N={n} residual (ns per env-step)", us * 1e3 / n))
     return rows
@@ -390,6 +431,11 @@ def run_bench(
     if progress is not None:
         progress("gymnasium.make / make_vec surfaces, N=1 frame_skip=1")
     cells += _bench_surfaces(seconds)
+    if progress is not None:
+        progress("per-call targets: native, gymnasium.make, make_vec, N=1 frame_skip=1")
+    # The quick run's loops are a tenth as long.
+    calls = PER_CALL_CALLS // 10 if quick else PER_CALL_CALLS
+    targets = per_call_targets(calls, PER_CALL_REPEATS)
     peer = envpool_version()
     if peer is not None:
         n = ENVPOOL_NUM_ENVS
@@ -419,7 +465,7 @@ def run_bench(
         "hydroarm": _native.__version__,
         "envpool": peer,
     }
-    return BenchResult(cells=cells, seconds_per_cell=seconds, machine=machine)
+    return BenchResult(cells=cells, seconds_per_cell=seconds, machine=machine, per_call=targets)
 
 
 def ratios(result: BenchResult) -> list[tuple[str, float]]:
@@ -483,7 +529,10 @@ def target_checks(result: BenchResult) -> list[tuple[str, str, bool | None]]:
         ("make", result.find("gymnasium-make", 1, "residual"), SURFACE_US),
         ("make_vec", result.find("gymnasium-make-vec", 1, "residual"), SURFACE_US),
     ):
-        if found is None:
+        if target in result.per_call:
+            us = result.per_call[target]
+            checks.append((TARGETS[target], f"{us:.2f} µs (best loop)", us <= bound))
+        elif found is None:
             checks.append((TARGETS[target], "not measured", None))
         else:
             us = found.us_per_call
