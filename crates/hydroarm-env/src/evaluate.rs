@@ -7,8 +7,8 @@
 
 use hydroarm_control::{Baseline, BaselineConfig, GainLanes};
 use hydroarm_numerics::Mask;
-use hydroarm_plant::{Plant, PlantParams, State};
-use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioLanes};
+use hydroarm_plant::{Model, Plant, PlantParams, State};
+use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioLanes, ScenarioRng};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -280,29 +280,26 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     let values: Vec<(String, [f64; 2])> = config.controller.clone().into_iter().collect();
     let gains = crate::schedule::with_values(baseline.gains(), &baseline, &values, "controller")?;
     let gains = GainLanes::splat(&gains);
-    let mut record = BlockRecord::default();
-    let mut lanes = ScenarioLanes::new(std::slice::from_ref(&scenario));
-    for _ in 0..ticks {
-        tick(
-            &settings,
-            &baseline,
-            &gains,
-            &model,
-            std::slice::from_mut(&mut scenario),
-            &mut lanes,
-            std::slice::from_mut(&mut rng),
-            &drive,
-            Mask::splat(true),
-            &mut block,
-            &mut record,
-        );
-        traces.push(&record.lane(0));
-        if !record.finite.0[0] {
-            return Ok(Evaluation {
-                traces: traces.finish(),
-                diverged: true,
-            });
-        }
+    let mut run = Run {
+        baseline: &baseline,
+        gains: &gains,
+        model: &model,
+        drive: &drive,
+        scenario: &mut scenario,
+        rng: &mut rng,
+        block: &mut block,
+        traces: &mut traces,
+    };
+    // The paper's loop compiled with its flags known (the same bits).
+    let finite = match settings.held_still() {
+        Some(still) => run.ticks(&still, ticks),
+        None => run.ticks(&settings, ticks),
+    };
+    if !finite {
+        return Ok(Evaluation {
+            traces: traces.finish(),
+            diverged: true,
+        });
     }
     traces.push(&final_record(
         &settings,
@@ -317,6 +314,48 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         traces: traces.finish(),
         diverged: false,
     })
+}
+
+/// What the ticks of [`evaluate`] read and write.
+struct Run<'a> {
+    baseline: &'a Baseline,
+    gains: &'a GainLanes<1>,
+    model: &'a Model<1>,
+    drive: &'a Drive<1>,
+    scenario: &'a mut Scenario,
+    rng: &'a mut ScenarioRng,
+    block: &'a mut Block<1>,
+    traces: &'a mut Traces,
+}
+
+impl Run<'_> {
+    /// `ticks` ticks, each pushed to the traces; false as soon as one is not
+    /// finite (that tick is pushed too).
+    #[inline(always)]
+    fn ticks(&mut self, settings: &LoopSettings, ticks: u64) -> bool {
+        let mut record = BlockRecord::default();
+        let mut lanes = ScenarioLanes::new(std::slice::from_ref(&*self.scenario));
+        for _ in 0..ticks {
+            tick(
+                settings,
+                self.baseline,
+                self.gains,
+                self.model,
+                std::slice::from_mut(&mut *self.scenario),
+                &mut lanes,
+                std::slice::from_mut(&mut *self.rng),
+                self.drive,
+                Mask::splat(true),
+                self.block,
+                &mut record,
+            );
+            self.traces.push(&record.lane(0));
+            if !record.finite.0[0] {
+                return false;
+            }
+        }
+        true
+    }
 }
 
 #[cfg(test)]

@@ -211,6 +211,23 @@ impl LoopSettings {
             current: !matches!(scenario.current, CurrentSignal::Still),
         })
     }
+
+    /// These settings as a copy whose flags are literals, if they are the
+    /// paper's loop: still water, the disturbance held over each tick, no
+    /// sensor noise. A run of inlined ticks given the copy compiles without
+    /// the branches and copies for a current, stage samples and noise; it
+    /// performs the same operations otherwise, so it gives the same bits.
+    #[inline(always)]
+    pub fn held_still(&self) -> Option<Self> {
+        let still = !self.current && !self.continuous_disturbance && self.sensor_noise == 0.0;
+        still.then_some(Self {
+            dt_ctrl: self.dt_ctrl,
+            n_sub: self.n_sub,
+            sensor_noise: 0.0,
+            continuous_disturbance: false,
+            current: false,
+        })
+    }
 }
 
 /// The checks every closed-loop configuration shares.
@@ -573,4 +590,34 @@ pub fn final_record(
         model.lumped_disturbance(&record.state, &record.d)
     };
     BlockRecord { x3, ..record }.lane(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hydroarm_scenario::{stream_rng, ConstantCurrentConfig, CurrentConfig, ScenarioConfig};
+
+    fn settings(noise: f64, continuous: bool, current: CurrentConfig) -> LoopSettings {
+        let config = ScenarioConfig {
+            current,
+            ..ScenarioConfig::paper()
+        };
+        let scenario = Scenario::new(&config, 1.0, &mut stream_rng(0, 0)).unwrap();
+        LoopSettings::new(1e-3, 10, noise, continuous, &scenario).unwrap()
+    }
+
+    #[test]
+    fn only_the_paper_loop_is_held_still_and_its_copy_is_equal() {
+        let paper = settings(0.0, false, CurrentConfig::default());
+        assert_eq!(paper.held_still(), Some(paper));
+        let moving = CurrentConfig::Constant(ConstantCurrentConfig::default());
+        for other in [
+            settings(1e-4, false, CurrentConfig::default()),
+            settings(0.0, true, CurrentConfig::default()),
+            settings(0.0, false, moving),
+        ] {
+            assert_ne!(other, paper);
+            assert_eq!(other.held_still(), None, "{other:?}");
+        }
+    }
 }

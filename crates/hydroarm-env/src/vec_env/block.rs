@@ -14,7 +14,7 @@ use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
 use crate::metrics::{MetricsAccumulator, MetricsLanes};
-use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode};
+use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode, LoopSettings};
 
 /// Environments at the end of a batch up to which single lanes are stepped
 /// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
@@ -173,7 +173,7 @@ mod compiled {
                         f: &Frames<'_, L>,
                         run: &mut BlockRun<'_, L>,
                     ) {
-                        f.run_generic(run)
+                        f.run_generic(&f.shared.settings, run)
                     }
                 );
             }
@@ -196,9 +196,14 @@ impl<const W: usize> Frames<'_, W> {
     /// [`Frames::run_generic`] compiled for each instruction set of
     /// [`hydroarm_numerics::instruction_sets!`], or the baseline one.
     fn run(&self, run: &mut BlockRun<'_, W>) {
+        let settings = &self.shared.settings;
         if W == 1 {
             // A single lane is scalar code: wider registers do not help it.
-            return self.run_generic(run);
+            // The paper's loop is compiled with its flags known (the same bits).
+            return match settings.held_still() {
+                Some(still) => self.run_generic(&still, run),
+                None => self.run_generic(settings, run),
+            };
         }
         let frames = self;
         macro_rules! dispatch {
@@ -215,11 +220,13 @@ impl<const W: usize> Frames<'_, W> {
             };
         }
         hydroarm_numerics::instruction_sets!(dispatch);
-        self.run_generic(run)
+        self.run_generic(settings, run)
     }
 
+    /// The ticks with `settings`, the shared settings or a copy of them
+    /// ([`LoopSettings::held_still`]).
     #[inline(always)]
-    fn run_generic(&self, run: &mut BlockRun<'_, W>) {
+    fn run_generic(&self, settings: &LoopSettings, run: &mut BlockRun<'_, W>) {
         let BlockRun {
             scenarios,
             rngs,
@@ -232,7 +239,7 @@ impl<const W: usize> Frames<'_, W> {
         let stepped = *alive;
         let mut alive = stepped;
         let shared = self.shared;
-        let (dt, phi) = (shared.settings.dt_ctrl, shared.phi);
+        let (dt, phi) = (settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
         let mut acc = MetricsLanes::<W>::gather(metrics);
         let mut record = BlockRecord::default();
@@ -242,7 +249,7 @@ impl<const W: usize> Frames<'_, W> {
                 break;
             }
             tick(
-                &shared.settings,
+                settings,
                 &shared.baseline,
                 self.gains,
                 self.model,
