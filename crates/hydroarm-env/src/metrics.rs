@@ -353,8 +353,11 @@ impl PartialEq for Metrics {
 }
 
 impl Metrics {
+    /// The number of per-joint metrics, the length of [`Metrics::entries`].
+    pub const ENTRIES: usize = 21;
+
     /// Every per-joint metric by name, in a fixed order.
-    pub fn entries(&self) -> [(&'static str, [f64; 2]); 21] {
+    pub fn entries(&self) -> [(&'static str, [f64; 2]); Self::ENTRIES] {
         [
             ("tracking_mean_abs", self.tracking_mean_abs),
             ("tracking_rms", self.tracking_rms),

@@ -378,14 +378,10 @@ struct InfoKeys {
     /// read-only array of `""`.
     common: Py<PyDict>,
     /// The keys of the episode metrics' arrays and of their masks.
-    metrics: [(Py<PyString>, Py<PyString>); METRICS],
+    metrics: [(Py<PyString>, Py<PyString>); Metrics::ENTRIES],
     episode_metrics: Py<PyString>,
     episode_metrics_mask: Py<PyString>,
 }
-
-/// The number of episode metrics: the length of [`Metrics::entries`]' array
-/// (which `episode_metrics_arrays`' types check).
-const METRICS: usize = 21;
 
 /// Makes `array` read-only, as `ndarray.setflags(write=False)` does.
 fn read_only<'py, T: numpy::Element>(array: Bound<'py, PyArray1<T>>) -> Bound<'py, PyArray1<T>> {
@@ -430,7 +426,7 @@ impl InfoKeys {
 }
 
 /// An episode's metrics by name, as [`Metrics::entries`] gives them.
-type MetricEntries = [(&'static str, [f64; 2]); METRICS];
+type MetricEntries = [(&'static str, [f64; 2]); Metrics::ENTRIES];
 
 /// The last finished episode's metrics of the environments of `mask` in
 /// Gymnasium's vector form (see `PyVecEnv::episode_metrics_arrays`).
