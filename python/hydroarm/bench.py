@@ -307,6 +307,16 @@ def best_us_per_call(step: Callable[[], object], calls: int, repeats: int) -> fl
     return best * 1e6
 
 
+def _best_surface_us(calls: int, repeats: int) -> list[tuple[str, float]]:
+    """``(backend, µs)`` per ``step`` of each Gymnasium surface
+    (:func:`_surface_steppers`): :func:`best_us_per_call`."""
+    out = []
+    for backend, step, close in _surface_steppers():
+        out.append((backend, best_us_per_call(step, calls, repeats)))
+        close()
+    return out
+
+
 PER_CALL_NUM_ENVS = 256
 """The batch of the per-call table's ``frame_skip = 1`` row (µs per env-step)."""
 
@@ -327,9 +337,8 @@ def per_call_targets(
     native = _native_stepper(1, "residual", 1, 1, endless=True)
     out = {"overhead": best_us_per_call(native, calls, repeats)}
     keys = {"gymnasium-make": "make", "gymnasium-make-vec": "make_vec"}
-    for backend, step, close in _surface_steppers():
-        out[keys[backend]] = best_us_per_call(step, calls, repeats)
-        close()
+    for backend, us in _best_surface_us(calls, repeats):
+        out[keys[backend]] = us
     return out
 
 
@@ -347,9 +356,8 @@ def per_call(
         rows.append(
             (f"native VecEnv.step N=1 {control} (µs)", best_us_per_call(step, calls, repeats))
         )
-    for backend, step, close in _surface_steppers():
-        rows.append((f"{backend} step (µs)", best_us_per_call(step, calls, repeats)))
-        close()
+    for backend, us in _best_surface_us(calls, repeats):
+        rows.append((f"{backend} step (µs)", us))
     n = PER_CALL_NUM_ENVS
     step = _native_stepper(n, "residual", 1, 1, endless=True)
     us = best_us_per_call(step, max(calls // 10, 1), repeats)
