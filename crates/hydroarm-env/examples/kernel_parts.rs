@@ -112,6 +112,7 @@ fn disturbances(p: &mut Parts<'_>, n: usize) {
 fn metrics(p: &mut Parts<'_>, n: usize) {
     let rule = RecoveryConfig::default().rule(DT);
     let mut acc = MetricsLanes::<L>::default();
+    let mut accumulators = [MetricsAccumulator::default(); L];
     let v = |x: f64| [Lanes::from_fn(|l| x + 1e-3 * l as f64), Lanes::splat(-x)];
     let sample = SampleLanes {
         tracking: v(1e-3),
@@ -124,9 +125,15 @@ fn metrics(p: &mut Parts<'_>, n: usize) {
     };
     let _ = p;
     for _ in 0..n {
-        acc.add(black_box(&sample), DT, &rule, Mask::splat(true));
+        acc.add(
+            black_box(&sample),
+            DT,
+            &rule,
+            Mask::splat(true),
+            &mut accumulators,
+        );
     }
-    black_box(acc);
+    black_box((acc, accumulators));
 }
 
 /// What a step of the vector environment does around its ticks for one

@@ -139,7 +139,6 @@ pub struct MetricsLanes<const L: usize> {
     has_last: Mask<L>,
     #[serde(with = "BigArray")]
     dt: [f64; L],
-    recovery: RecoveryLanes<L>,
 }
 
 impl<const L: usize> Default for MetricsLanes<L> {
@@ -157,20 +156,39 @@ impl<const L: usize> Default for MetricsLanes<L> {
             last_tau: [Lanes::splat(0.0); 2],
             has_last: Mask::splat(false),
             dt: [0.0; L],
-            recovery: RecoveryLanes::default(),
         }
     }
 }
 
 impl<const L: usize> MetricsLanes<L> {
-    /// Adds one control tick of length `dt` in the lanes of `on`; `recovery`
-    /// is the recovery rule at that `dt`.
+    /// Adds one control tick of length `dt` in the lanes of `on`: its sums
+    /// here, and lane `l`'s impulse recoveries in `accumulators[l]`, in
+    /// place (they change only around impulses, so they are not packed into
+    /// lanes). `recovery` is the recovery rule at that `dt`.
     #[inline(always)]
-    pub fn add(&mut self, s: &SampleLanes<L>, dt: f64, recovery: &RecoveryRule, on: Mask<L>) {
+    pub fn add(
+        &mut self,
+        s: &SampleLanes<L>,
+        dt: f64,
+        recovery: &RecoveryRule,
+        on: Mask<L>,
+        accumulators: &mut [MetricsAccumulator],
+    ) {
         // Sample `count[l]` of each lane (counted from 0) for the recovery time.
-        let tracking = [s.tracking[0].0, s.tracking[1].0];
-        self.recovery
-            .add(&tracking, &s.onsets, &self.count, recovery, on.0);
+        for (l, acc) in accumulators.iter_mut().enumerate().take(L) {
+            if on.0[l] {
+                let e = [s.tracking[0].0[l], s.tracking[1].0[l]];
+                acc.recovery
+                    .lane(0)
+                    .add(e, s.onsets[l], self.count[l], recovery);
+            }
+        }
+        self.add_sums(s, dt, on);
+    }
+
+    /// The sums of [`MetricsLanes::add`].
+    #[inline(always)]
+    fn add_sums(&mut self, s: &SampleLanes<L>, dt: f64, on: Mask<L>) {
         for l in 0..L {
             if on.0[l] {
                 self.count[l] += 1;
@@ -214,47 +232,52 @@ impl<const L: usize> MetricsLanes<L> {
         }
         self.has_last.0[l] = from.has_last.0[k];
         self.dt[l] = from.dt[k];
-        self.recovery.copy_lane(l, &from.recovery, k);
     }
 
-    /// Packs `accumulators` into the first lanes.
+    /// Packs the sums of `accumulators` into the first lanes.
     pub fn gather(accumulators: &[MetricsAccumulator]) -> Self {
         let mut out = Self::default();
         for (l, acc) in accumulators.iter().enumerate() {
-            out.copy_lane(l, &acc.0, 0);
+            out.copy_lane(l, &acc.sums, 0);
         }
         out
     }
 
-    /// Writes the first lanes back into `accumulators`.
+    /// Writes the sums of the first lanes back into `accumulators`.
     pub fn scatter(&self, accumulators: &mut [MetricsAccumulator]) {
         for (l, acc) in accumulators.iter_mut().enumerate() {
-            acc.0.copy_lane(0, self, l);
+            acc.sums.copy_lane(0, self, l);
         }
     }
 }
 
 /// Running sums of the metrics of one episode or run; allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct MetricsAccumulator(MetricsLanes<1>);
+pub struct MetricsAccumulator {
+    sums: MetricsLanes<1>,
+    recovery: RecoveryLanes<1>,
+}
 
 impl MetricsAccumulator {
     /// Adds one control tick of length `dt`; `recovery` is the recovery
     /// rule at that `dt`.
     #[inline]
     pub fn add(&mut self, s: &Sample, dt: f64, recovery: &RecoveryRule) {
-        self.0
-            .add(&SampleLanes::from(s), dt, recovery, Mask::splat(true));
+        let on = [true];
+        let lanes = SampleLanes::from(s);
+        let e = [lanes.tracking[0].0, lanes.tracking[1].0];
+        (self.recovery).add(&e, &lanes.onsets, &self.sums.count, recovery, on);
+        self.sums.add_sums(&lanes, dt, Mask(on));
     }
 
     /// Number of samples so far.
     pub fn count(&self) -> u64 {
-        self.0.count[0]
+        self.sums.count[0]
     }
 
     /// The metrics of the samples so far (zeros if there are none).
     pub fn finish(&self) -> Metrics {
-        let m = &self.0;
+        let m = &self.sums;
         let n = m.count[0].max(1) as f64;
         let pairs = m.pairs[0].max(1) as f64;
         let (t, a, v, d) = (
@@ -264,7 +287,7 @@ impl MetricsAccumulator {
             &m.observer_disturbance,
         );
         let dt = m.dt[0].max(f64::MIN_POSITIVE);
-        let (impulses, recovery) = m.recovery.finish(m.count[0], m.dt[0]);
+        let (impulses, recovery) = self.recovery.finish(m.count[0], m.dt[0]);
         Metrics {
             samples: m.count[0],
             tracking_mean_abs: t.mean(n),

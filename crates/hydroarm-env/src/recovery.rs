@@ -249,13 +249,33 @@ pub(crate) struct JointFigures {
 
 /// Recovery state of one lane.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-struct LaneRecovery {
+pub(crate) struct LaneRecovery {
     /// Impulses with onset at a sample.
     impulses: u64,
     joints: [JointRecovery; 2],
 }
 
-/// Recovery state of `L` lanes; part of [`crate::MetricsLanes`].
+impl LaneRecovery {
+    /// Sample `n` of the lane: tracking errors `e`, `onsets` impulses
+    /// starting at it. A lane with nothing pending and no onset is left as
+    /// it is, so a tick without impulses costs a few comparisons.
+    #[inline(always)]
+    pub(crate) fn add(&mut self, e: [f64; 2], onsets: u32, n: u64, rule: &RecoveryRule) {
+        if onsets > 0 || self.joints[0].pending() || self.joints[1].pending() {
+            self.add_busy(e, onsets, n, rule);
+        }
+    }
+
+    fn add_busy(&mut self, e: [f64; 2], onsets: u32, n: u64, rule: &RecoveryRule) {
+        self.impulses += u64::from(onsets);
+        for (j, joint) in self.joints.iter_mut().enumerate() {
+            let below = e[j].abs() < rule.tolerance;
+            joint.add(below, onsets, n, rule.hold_ticks);
+        }
+    }
+}
+
+/// Recovery state of `L` lanes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub(crate) struct RecoveryLanes<const L: usize> {
     #[serde(with = "BigArray")]
@@ -272,8 +292,7 @@ impl<const L: usize> Default for RecoveryLanes<L> {
 
 impl<const L: usize> RecoveryLanes<L> {
     /// Sample `n[l]` of the lanes of `on`: tracking errors `e`, `onsets`
-    /// impulses starting at it. Lanes with nothing pending and no onset
-    /// are skipped, so a tick without impulses costs a few comparisons.
+    /// impulses starting at it ([`LaneRecovery::add`]).
     #[inline(always)]
     pub(crate) fn add(
         &mut self,
@@ -283,32 +302,17 @@ impl<const L: usize> RecoveryLanes<L> {
         rule: &RecoveryRule,
         on: [bool; L],
     ) {
-        let busy = |l: usize, lane: &LaneRecovery| {
-            on[l] && (onsets[l] > 0 || lane.joints[0].pending() || lane.joints[1].pending())
-        };
-        if !(0..L).any(|l| busy(l, &self.lanes[l])) {
-            return;
-        }
         for l in 0..L {
-            let lane = &mut self.lanes[l];
-            if !busy(l, lane) {
-                continue;
-            }
-            lane.impulses += u64::from(onsets[l]);
-            for (j, joint) in lane.joints.iter_mut().enumerate() {
-                let below = e[j][l].abs() < rule.tolerance;
-                joint.add(below, onsets[l], n[l], rule.hold_ticks);
+            if on[l] {
+                self.lanes[l].add([e[0][l], e[1][l]], onsets[l], n[l], rule);
             }
         }
     }
 
-    pub(crate) fn copy_lane<const M: usize>(
-        &mut self,
-        l: usize,
-        from: &RecoveryLanes<M>,
-        k: usize,
-    ) {
-        self.lanes[l] = from.lanes[k];
+    /// Lane `l`.
+    #[inline(always)]
+    pub(crate) fn lane(&mut self, l: usize) -> &mut LaneRecovery {
+        &mut self.lanes[l]
     }
 
     /// Lane 0's impulse count and per-joint figures when its samples end at
@@ -458,7 +462,7 @@ mod tests {
             );
         }
         let mut one = RecoveryLanes::<1>::default();
-        one.copy_lane(0, &r, 1);
+        one.lanes[0] = r.lanes[1];
         let (_, [f, _]) = one.finish(5, 1.0);
         // Lane 1 never saw sample 2 (masked), its only high one: recovered
         // with 0; had it seen it, the impulse would be unrecovered.

@@ -262,7 +262,7 @@ impl<const W: usize> Frames<'_, W> {
                 &mut record,
             );
             let sample = record.samples();
-            acc.add(&sample, dt, &shared.recovery, alive);
+            acc.add(&sample, dt, &shared.recovery, alive, metrics);
             for j in 0..2 {
                 let t = totals.abs_e[j] + sample.tracking[j].abs();
                 totals.abs_e[j] = alive.select(t, totals.abs_e[j]);
