@@ -289,6 +289,14 @@ impl<const W: usize> Frames<'_, W> {
             alive = alive & !(non_finite | too_far);
         }
         acc.scatter(metrics);
-        *observations = observation_inputs(shared, self.gains, block, scenarios, stepped);
+        observation_inputs(
+            shared,
+            self.gains,
+            block,
+            scenarios,
+            &mut lanes.reference,
+            stepped,
+            observations,
+        );
     }
 }

@@ -3,7 +3,7 @@
 
 use hydroarm_control::GainLanes;
 use hydroarm_numerics::{Lanes, Mask};
-use hydroarm_scenario::{RefSample, Scenario};
+use hydroarm_scenario::{ReferenceLanes, Scenario};
 
 use super::batch::Slots;
 use super::{Shared, RENDER_WIDTH};
@@ -42,15 +42,21 @@ pub(super) fn obs_dim(o: &ObservationConfig, action_dim: usize) -> usize {
         + 2 * usize::from(o.mean_error)
 }
 
-/// `(sin x, cos x)` by the kernel's polynomial (docs/model.md §6.1), so that
-/// observations do not depend on the platform's libm; past the polynomial's
-/// reduction range (|x| ≥ 1e5 rad, a state far gone) by libm.
-fn sin_cos(x: f64) -> (f64, f64) {
-    if x.abs() < 1e5 {
-        hydroarm_numerics::fast::scalar::sin_cos(x)
-    } else {
-        x.sin_cos()
+/// `(sin x, cos x)` of each lane by the kernel's polynomial (docs/model.md
+/// §6.1), so that observations do not depend on the platform's libm; past
+/// the polynomial's reduction range (|x| ≥ 1e5 rad, a state far gone) by libm.
+#[inline(always)]
+fn sin_cos<const L: usize>(x: Lanes<L>) -> (Lanes<L>, Lanes<L>) {
+    let (mut sin, mut cos) = hydroarm_numerics::fast::sin_cos(x);
+    let far = !x.abs().lt(Lanes::splat(1e5));
+    if far.any() {
+        for l in 0..L {
+            if far.0[l] {
+                (sin.0[l], cos.0[l]) = x.0[l].sin_cos();
+            }
+        }
     }
+    (sin, cos)
 }
 
 /// Clamps into `f32`'s finite range (observations stay finite whatever the state).
@@ -58,60 +64,78 @@ fn to_f32(x: f64) -> f32 {
     x.clamp(-1e30, 1e30) as f32
 }
 
-/// What an observation reads besides the environment's slots: the reference
-/// at the environment's time and the baseline's command `τw` there (what the
-/// controller commands at the next tick before any action).
+/// The observation features computed from the lanes of a block, the first
+/// twelve of [`write_observation`]'s (all but the mean tracking error),
+/// and the reference `θd` for the render state.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct ObservationInputs {
-    reference: RefSample,
-    tau_w: [f64; 2],
+    features: [[f64; 2]; 12],
+    theta_d: [f64; 2],
 }
 
 /// The [`ObservationInputs`] of the lanes of `block` in `alive` (the others
-/// get zeros), lane `l` with `scenarios[l]` and lane `l` of `gains`: one
-/// call of the baseline's command for the whole block.
+/// are left at their defaults), lane `l` with `scenarios[l]`, its reference
+/// sampled by `reference`, and lane `l` of `gains`: the features in lanes,
+/// with one call of the baseline's command (what the controller commands
+/// at the next tick before any action) for the whole block.
 #[inline(always)]
 pub(super) fn observation_inputs<const L: usize>(
     shared: &Shared,
     gains: &GainLanes<L>,
     block: &Block<L>,
     scenarios: &[Scenario],
+    reference: &mut ReferenceLanes<L>,
     alive: Mask<L>,
-) -> [ObservationInputs; L] {
-    let mut samples = [RefSample::default(); L];
-    let mut reference = [[Lanes::<L>::splat(0.0); 2]; 3];
-    for (l, scenario) in scenarios.iter().enumerate().take(L) {
-        if !alive.0[l] {
-            continue;
-        }
-        let r = scenario.sample_reference(block.tick[l] as f64 * shared.settings.dt_ctrl);
-        for j in 0..2 {
-            reference[0][j].0[l] = r.theta_d[j];
-            reference[1][j].0[l] = r.theta_d_dot[j];
-            reference[2][j].0[l] = r.theta_d_ddot[j];
-        }
-        samples[l] = r;
-    }
+    out: &mut [ObservationInputs; L],
+) {
+    let o = &shared.config.observation;
+    let dt = shared.settings.dt_ctrl;
+    let t = Lanes::from_fn(|l| block.tick[l] as f64 * dt);
+    let mut r = [[Lanes::<L>::splat(0.0); 2]; 3];
+    reference.sample(scenarios, t, alive, &mut r);
     let command = shared
         .baseline
-        .command_lanes(gains, &block.xhat, &block.y, &reference);
-    std::array::from_fn(|l| ObservationInputs {
-        reference: samples[l],
-        tau_w: [command.tau_w[0].0[l], command.tau_w[1].0[l]],
-    })
+        .command_lanes(gains, &block.xhat, &block.y, &r);
+    let (xhat, y, state) = (&block.xhat, &block.y, &block.state);
+    let mut features = [[Lanes::<L>::splat(0.0); 2]; 12];
+    for j in 0..2 {
+        features[0][j] = (r[0][j] - y[j]) / o.error_scale;
+        features[1][j] = (r[1][j] - xhat.xhat2[j]) / o.velocity_scale;
+        (features[2][j], features[3][j]) = sin_cos(y[j]);
+        features[4][j] = xhat.xhat2[j] / o.velocity_scale;
+        features[5][j] = r[0][j] / o.angle_scale;
+        features[6][j] = r[1][j] / o.velocity_scale;
+        features[7][j] = r[2][j] / o.acceleration_scale;
+        features[8][j] = xhat.xhat3[j] / o.disturbance_scale;
+        features[9][j] = command.tau_w[j] / shared.phi;
+        features[10][j] = state.theta[j] / o.angle_scale;
+        features[11][j] = state.theta_dot[j] / o.velocity_scale;
+    }
+    for (l, inputs) in out.iter_mut().enumerate() {
+        if alive.0[l] {
+            *inputs = ObservationInputs {
+                features: features.map(|f| [f[0].0[l], f[1].0[l]]),
+                theta_d: [r[0][0].0[l], r[0][1].0[l]],
+            };
+        }
+    }
 }
 
 /// Environment `i`'s [`ObservationInputs`], computed for it alone (the same
 /// lane arithmetic as a block's, so the same bits).
 pub(super) fn inputs_of(shared: &Shared, s: &Slots<'_>, i: usize) -> ObservationInputs {
-    let [inputs] = observation_inputs(
+    let scenarios = std::slice::from_ref(&s.scenarios[i]);
+    let mut out = [ObservationInputs::default()];
+    observation_inputs(
         shared,
         &GainLanes::<1>::splat(&s.active[i]),
         &Block::<1>::gather(std::slice::from_ref(&s.lanes[i])),
-        std::slice::from_ref(&s.scenarios[i]),
+        scenarios,
+        &mut ReferenceLanes::new(scenarios),
         Mask::splat(true),
+        &mut out,
     );
-    inputs
+    out[0]
 }
 
 /// Writes environment `i`'s observation (into `final_obs` if `final_slot`) and
@@ -127,54 +151,40 @@ pub(super) fn write_observation(
     let o = &shared.config.observation;
     let lane = &s.lanes[i];
     let t = lane.tick as f64 * shared.settings.dt_ctrl;
-    let (r, tau_w) = (&inputs.reference, inputs.tau_w);
-    let y = lane.y;
     let d = shared.obs_dim;
     let buf = if final_slot {
         &mut s.out.final_obs[d * i..d * (i + 1)]
     } else {
         &mut s.out.obs[d * i..d * (i + 1)]
     };
-    let mut features: [[f64; 2]; 13] = [[0.0; 2]; 13];
-    for j in 0..2 {
-        features[0][j] = (r.theta_d[j] - y[j]) / o.error_scale;
-        features[1][j] = (r.theta_d_dot[j] - lane.xhat.xhat2[j]) / o.velocity_scale;
-        (features[2][j], features[3][j]) = sin_cos(y[j]);
-        features[4][j] = lane.xhat.xhat2[j] / o.velocity_scale;
-        features[5][j] = r.theta_d[j] / o.angle_scale;
-        features[6][j] = r.theta_d_dot[j] / o.velocity_scale;
-        features[7][j] = r.theta_d_ddot[j] / o.acceleration_scale;
-        features[8][j] = lane.xhat.xhat3[j] / o.disturbance_scale;
-        features[9][j] = tau_w[j] / shared.phi;
-        features[10][j] = lane.state.theta[j] / o.angle_scale;
-        features[11][j] = lane.state.theta_dot[j] / o.velocity_scale;
-        features[12][j] = s.step_error[i][j] / o.error_scale;
-    }
     // The first ten features, the previous action, then the optional ones.
-    let head = features[..10].iter().flatten();
-    let privileged = features[10..12]
-        .iter()
-        .flatten()
-        .take(if o.privileged { 4 } else { 0 });
-    let mean = features[12].iter().take(if o.mean_error { 2 } else { 0 });
-    let values = head
-        .chain(s.prev_action[i].iter())
-        .chain(privileged)
-        .chain(mean);
     let mut finite = true;
-    for (v, &x) in buf.iter_mut().zip(values) {
+    let mut k = 0;
+    let mut put = |x: f64| {
         finite &= x.is_finite();
-        *v = if x.is_finite() { to_f32(x) } else { 0.0 };
+        buf[k] = if x.is_finite() { to_f32(x) } else { 0.0 };
+        k += 1;
+    };
+    let features = &inputs.features;
+    features[..10].iter().flatten().for_each(|&x| put(x));
+    s.prev_action[i].iter().for_each(|&x| put(x));
+    if o.privileged {
+        features[10..12].iter().flatten().for_each(|&x| put(x));
+    }
+    if o.mean_error {
+        let e = s.step_error[i];
+        put(e[0] / o.error_scale);
+        put(e[1] / o.error_scale);
     }
     let tau = s.last_tau[i];
-    let st = &lane.state;
+    let (st, theta_d) = (&lane.state, inputs.theta_d);
     s.out.render_state[RENDER_WIDTH * i..RENDER_WIDTH * (i + 1)].copy_from_slice(&[
         st.theta[0],
         st.theta[1],
         st.theta_dot[0],
         st.theta_dot[1],
-        r.theta_d[0],
-        r.theta_d[1],
+        theta_d[0],
+        theta_d[1],
         tau[0],
         tau[1],
         t,
