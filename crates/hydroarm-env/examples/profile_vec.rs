@@ -4,7 +4,8 @@
 //! `CURRENT_JSON` puts the batch in an ocean current, e.g.
 //! `'{"kind": "constant", "speed": [0, 1]}'` (docs/model.md §4.3).
 //! `HYDROARM_INSTRUCTION_SET=baseline|avx2|avx512` runs that instruction set
-//! instead of the fastest one (`auto`).
+//! instead of the fastest one (`auto`); `HYDROARM_FRAME_SKIP=k` holds each
+//! action for `k` ticks instead of the configuration's (100 by default).
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
 
@@ -30,9 +31,14 @@ fn main() {
         |_| Default::default(),
         |s| serde_json::from_value(serde_json::Value::String(s)).expect("instruction set"),
     );
+    let frame_skip = std::env::var("HYDROARM_FRAME_SKIP").map_or(config.frame_skip, |s| {
+        s.parse()
+            .expect("HYDROARM_FRAME_SKIP: ticks per agent step")
+    });
     // One thread, as at every earlier commit, so that its ns/tick compare.
     let config = EnvConfig {
         num_threads: 1,
+        frame_skip,
         current,
         instruction_set,
         ..config
