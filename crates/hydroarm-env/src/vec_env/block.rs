@@ -9,7 +9,7 @@ use hydroarm_scenario::{Scenario, ScenarioLanes, ScenarioRng};
 
 use super::batch::Slots;
 use super::finish::{finish_step, Divergence, StepTotals};
-use super::observation::{observation_inputs, ObservationInputs};
+use super::observation::ObservationLanes;
 use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
@@ -121,20 +121,19 @@ pub(super) fn step_block<const W: usize>(
         alive,
         block: &mut block,
         totals: BlockTotals::default(),
-        observations: [ObservationInputs::default(); W],
     };
-    Frames {
+    let observation = Frames {
         shared,
         gains: &gains,
         model: &model,
         drive: &drive,
     }
     .run(&mut run);
-    let (totals, observations) = (run.totals, run.observations);
+    let totals = run.totals;
     for l in 0..n {
         if alive.0[l] {
             s.lanes[start + l] = block.lane(l);
-            finish_step(shared, s, start + l, &totals.lane(l), &observations[l]);
+            finish_step(shared, s, start + l, &totals.lane(l), &observation, l);
         }
     }
 }
@@ -148,8 +147,6 @@ struct BlockRun<'a, const W: usize> {
     alive: Mask<W>,
     block: &'a mut Block<W>,
     totals: BlockTotals<W>,
-    /// The observation inputs of the lanes that stepped, at their new state.
-    observations: [ObservationInputs; W],
 }
 
 /// The copies of [`Frames::run_generic`] compiled for each instruction set of
@@ -161,18 +158,18 @@ struct BlockRun<'a, const W: usize> {
 #[cfg(target_arch = "x86_64")]
 #[allow(non_snake_case)]
 mod compiled {
-    use super::{BlockRun, Frames};
+    use super::{BlockRun, Frames, ObservationLanes};
 
     macro_rules! modules {
         ([] $($name:ident => [$($feature:tt),*];)*) => {$(
             pub(super) mod $name {
-                use super::{BlockRun, Frames};
+                use super::{BlockRun, Frames, ObservationLanes};
 
                 hydroarm_numerics::with_features!([$($feature),*]
                     pub(in super::super) fn run<const L: usize>(
                         f: &Frames<'_, L>,
                         run: &mut BlockRun<'_, L>,
-                    ) {
+                    ) -> ObservationLanes<L> {
                         f.run_generic(&f.shared.settings, run)
                     }
                 );
@@ -194,8 +191,9 @@ struct Frames<'a, const W: usize> {
 impl<const W: usize> Frames<'_, W> {
     /// Runs the ticks with the fastest instruction set allowed: a copy of
     /// [`Frames::run_generic`] compiled for each instruction set of
-    /// [`hydroarm_numerics::instruction_sets!`], or the baseline one.
-    fn run(&self, run: &mut BlockRun<'_, W>) {
+    /// [`hydroarm_numerics::instruction_sets!`], or the baseline one; returns
+    /// the observation features of the lanes that stepped, at their new state.
+    fn run(&self, run: &mut BlockRun<'_, W>) -> ObservationLanes<W> {
         let settings = &self.shared.settings;
         if W == 1 {
             // A single lane is scalar code: wider registers do not help it.
@@ -226,7 +224,11 @@ impl<const W: usize> Frames<'_, W> {
     /// The ticks with `settings`, the shared settings or a copy of them
     /// ([`LoopSettings::held_still`]).
     #[inline(always)]
-    fn run_generic(&self, settings: &LoopSettings, run: &mut BlockRun<'_, W>) {
+    fn run_generic(
+        &self,
+        settings: &LoopSettings,
+        run: &mut BlockRun<'_, W>,
+    ) -> ObservationLanes<W> {
         let BlockRun {
             scenarios,
             rngs,
@@ -234,7 +236,6 @@ impl<const W: usize> Frames<'_, W> {
             alive,
             block,
             totals,
-            observations,
         } = run;
         let stepped = *alive;
         let mut alive = stepped;
@@ -289,14 +290,13 @@ impl<const W: usize> Frames<'_, W> {
             alive = alive & !(non_finite | too_far);
         }
         acc.scatter(metrics);
-        observation_inputs(
+        ObservationLanes::new(
             shared,
             self.gains,
             block,
             scenarios,
             &mut lanes.reference,
             stepped,
-            observations,
-        );
+        )
     }
 }

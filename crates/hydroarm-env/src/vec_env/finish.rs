@@ -2,7 +2,7 @@
 //! truncation, episode metrics and the same-step autoreset.
 
 use super::batch::Slots;
-use super::observation::{write_observation, ObservationInputs};
+use super::observation::{write_observation, ObservationLanes};
 use super::reset::reset_one;
 use super::{Phase, Shared, REWARD_TERMS};
 use crate::config::Autoreset;
@@ -34,13 +34,15 @@ pub(super) struct StepTotals {
 }
 
 /// Rewards, flags, observation and episode end of environment `i` after
-/// the ticks of its agent step; `inputs` are its observation's at its new state.
-pub(super) fn finish_step(
+/// the ticks of its agent step; lane `l` of `observation` holds its
+/// observation's features at its new state.
+pub(super) fn finish_step<const L: usize>(
     shared: &Shared,
     s: &mut Slots<'_>,
     i: usize,
     totals: &StepTotals,
-    inputs: &ObservationInputs,
+    observation: &ObservationLanes<L>,
+    l: usize,
 ) {
     let config = &shared.config;
     let dim = s.action_dim;
@@ -79,7 +81,7 @@ pub(super) fn finish_step(
     // The second line behind the config's domains: an observation or a reward
     // that would not be finite ends the episode as a divergence, and the
     // outputs carry zeros in its place.
-    let obs_finite = write_observation(shared, s, i, inputs, false);
+    let obs_finite = write_observation(shared, s, i, observation, l, false);
     let reward_finite = s.out.rewards[i].is_finite();
     if !reward_finite {
         s.out.rewards[i] = 0.0;
@@ -99,7 +101,7 @@ pub(super) fn finish_step(
         s.finished[i] = s.metrics[i].finish();
         s.phase[i] = Phase::Ended;
         if config.autoreset == Autoreset::SameStep {
-            write_observation(shared, s, i, inputs, true);
+            write_observation(shared, s, i, observation, l, true);
             let (reward, diverged) = (s.out.rewards[i], s.out.diverged[i]);
             let saved: [f64; REWARD_TERMS] = s.out.reward_terms
                 [REWARD_TERMS * i..REWARD_TERMS * (i + 1)]

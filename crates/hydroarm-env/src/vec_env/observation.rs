@@ -2,7 +2,7 @@
 //! environment, written from its lane.
 
 use hydroarm_control::GainLanes;
-use hydroarm_numerics::{Lanes, Mask};
+use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_scenario::{ReferenceLanes, Scenario};
 
 use super::batch::Slots;
@@ -64,88 +64,83 @@ fn to_f32(x: f64) -> f32 {
     x.clamp(-1e30, 1e30) as f32
 }
 
-/// The observation features computed from the lanes of a block, the first
-/// twelve of [`write_observation`]'s (all but the mean tracking error),
-/// and the reference `θd` for the render state.
-#[derive(Debug, Clone, Copy, Default)]
-pub(super) struct ObservationInputs {
-    features: [[f64; 2]; 12],
-    theta_d: [f64; 2],
+/// The observation features of a block's lanes, the first twelve of
+/// [`write_observation`]'s (all but the mean tracking error), and the
+/// reference `θd` for the render state.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ObservationLanes<const L: usize> {
+    features: [Pair<L>; 12],
+    theta_d: Pair<L>,
 }
 
-/// The [`ObservationInputs`] of the lanes of `block` in `alive` (the others
-/// are left at their defaults), lane `l` with `scenarios[l]`, its reference
-/// sampled by `reference`, and lane `l` of `gains`: the features in lanes,
-/// with one call of the baseline's command (what the controller commands
-/// at the next tick before any action) for the whole block.
-#[inline(always)]
-pub(super) fn observation_inputs<const L: usize>(
-    shared: &Shared,
-    gains: &GainLanes<L>,
-    block: &Block<L>,
-    scenarios: &[Scenario],
-    reference: &mut ReferenceLanes<L>,
-    alive: Mask<L>,
-    out: &mut [ObservationInputs; L],
-) {
-    let o = &shared.config.observation;
-    let dt = shared.settings.dt_ctrl;
-    let t = Lanes::from_fn(|l| block.tick[l] as f64 * dt);
-    let mut r = [[Lanes::<L>::splat(0.0); 2]; 3];
-    reference.sample(scenarios, t, alive, &mut r);
-    let command = shared
-        .baseline
-        .command_lanes(gains, &block.xhat, &block.y, &r);
-    let (xhat, y, state) = (&block.xhat, &block.y, &block.state);
-    let mut features = [[Lanes::<L>::splat(0.0); 2]; 12];
-    for j in 0..2 {
-        features[0][j] = (r[0][j] - y[j]) / o.error_scale;
-        features[1][j] = (r[1][j] - xhat.xhat2[j]) / o.velocity_scale;
-        (features[2][j], features[3][j]) = sin_cos(y[j]);
-        features[4][j] = xhat.xhat2[j] / o.velocity_scale;
-        features[5][j] = r[0][j] / o.angle_scale;
-        features[6][j] = r[1][j] / o.velocity_scale;
-        features[7][j] = r[2][j] / o.acceleration_scale;
-        features[8][j] = xhat.xhat3[j] / o.disturbance_scale;
-        features[9][j] = command.tau_w[j] / shared.phi;
-        features[10][j] = state.theta[j] / o.angle_scale;
-        features[11][j] = state.theta_dot[j] / o.velocity_scale;
-    }
-    for (l, inputs) in out.iter_mut().enumerate() {
-        if alive.0[l] {
-            *inputs = ObservationInputs {
-                features: features.map(|f| [f[0].0[l], f[1].0[l]]),
-                theta_d: [r[0][0].0[l], r[0][1].0[l]],
-            };
+impl<const L: usize> ObservationLanes<L> {
+    /// The observation features of the lanes of `block` (those outside
+    /// `alive` are not used), lane `l` with `scenarios[l]`, its reference
+    /// sampled by `reference`, and lane `l` of `gains`: one call of the
+    /// baseline's command (what the controller commands at the next tick
+    /// before any action) for the whole block.
+    #[inline(always)]
+    pub(super) fn new(
+        shared: &Shared,
+        gains: &GainLanes<L>,
+        block: &Block<L>,
+        scenarios: &[Scenario],
+        reference: &mut ReferenceLanes<L>,
+        alive: Mask<L>,
+    ) -> Self {
+        let o = &shared.config.observation;
+        let dt = shared.settings.dt_ctrl;
+        let t = Lanes::from_fn(|l| block.tick[l] as f64 * dt);
+        let mut r = [[Lanes::<L>::splat(0.0); 2]; 3];
+        reference.sample(scenarios, t, alive, &mut r);
+        let command = shared
+            .baseline
+            .command_lanes(gains, &block.xhat, &block.y, &r);
+        let (xhat, y, state) = (&block.xhat, &block.y, &block.state);
+        let mut features = [[Lanes::<L>::splat(0.0); 2]; 12];
+        for j in 0..2 {
+            features[0][j] = (r[0][j] - y[j]) / o.error_scale;
+            features[1][j] = (r[1][j] - xhat.xhat2[j]) / o.velocity_scale;
+            (features[2][j], features[3][j]) = sin_cos(y[j]);
+            features[4][j] = xhat.xhat2[j] / o.velocity_scale;
+            features[5][j] = r[0][j] / o.angle_scale;
+            features[6][j] = r[1][j] / o.velocity_scale;
+            features[7][j] = r[2][j] / o.acceleration_scale;
+            features[8][j] = xhat.xhat3[j] / o.disturbance_scale;
+            features[9][j] = command.tau_w[j] / shared.phi;
+            features[10][j] = state.theta[j] / o.angle_scale;
+            features[11][j] = state.theta_dot[j] / o.velocity_scale;
+        }
+        Self {
+            features,
+            theta_d: r[0],
         }
     }
-}
 
-/// Environment `i`'s [`ObservationInputs`], computed for it alone (the same
-/// lane arithmetic as a block's, so the same bits).
-pub(super) fn inputs_of(shared: &Shared, s: &Slots<'_>, i: usize) -> ObservationInputs {
-    let scenarios = std::slice::from_ref(&s.scenarios[i]);
-    let mut out = [ObservationInputs::default()];
-    observation_inputs(
-        shared,
-        &GainLanes::<1>::splat(&s.active[i]),
-        &Block::<1>::gather(std::slice::from_ref(&s.lanes[i])),
-        scenarios,
-        &mut ReferenceLanes::new(scenarios),
-        Mask::splat(true),
-        &mut out,
-    );
-    out[0]
+    /// Environment `i`'s, computed for it alone (the same lane arithmetic as
+    /// a block's, so the same bits).
+    pub(super) fn of(shared: &Shared, s: &Slots<'_>, i: usize) -> ObservationLanes<1> {
+        let scenarios = std::slice::from_ref(&s.scenarios[i]);
+        ObservationLanes::new(
+            shared,
+            &GainLanes::<1>::splat(&s.active[i]),
+            &Block::<1>::gather(std::slice::from_ref(&s.lanes[i])),
+            scenarios,
+            &mut ReferenceLanes::new(scenarios),
+            Mask::splat(true),
+        )
+    }
 }
 
 /// Writes environment `i`'s observation (into `final_obs` if `final_slot`) and
-/// its render state from its slots and `inputs`; returns whether every
-/// feature was finite (a non-finite one is written as 0).
-pub(super) fn write_observation(
+/// its render state from its slots and lane `l` of `lanes`; returns whether
+/// every feature was finite (a non-finite one is written as 0).
+pub(super) fn write_observation<const L: usize>(
     shared: &Shared,
     s: &mut Slots<'_>,
     i: usize,
-    inputs: &ObservationInputs,
+    lanes: &ObservationLanes<L>,
+    l: usize,
     final_slot: bool,
 ) -> bool {
     let o = &shared.config.observation;
@@ -165,11 +160,11 @@ pub(super) fn write_observation(
         buf[k] = if x.is_finite() { to_f32(x) } else { 0.0 };
         k += 1;
     };
-    let features = &inputs.features;
-    features[..10].iter().flatten().for_each(|&x| put(x));
+    let features = &lanes.features;
+    features[..10].iter().flatten().for_each(|x| put(x.0[l]));
     s.prev_action[i].iter().for_each(|&x| put(x));
     if o.privileged {
-        features[10..12].iter().flatten().for_each(|&x| put(x));
+        features[10..12].iter().flatten().for_each(|x| put(x.0[l]));
     }
     if o.mean_error {
         let e = s.step_error[i];
@@ -177,7 +172,7 @@ pub(super) fn write_observation(
         put(e[1] / o.error_scale);
     }
     let tau = s.last_tau[i];
-    let (st, theta_d) = (&lane.state, inputs.theta_d);
+    let (st, theta_d) = (&lane.state, [lanes.theta_d[0].0[l], lanes.theta_d[1].0[l]]);
     s.out.render_state[RENDER_WIDTH * i..RENDER_WIDTH * (i + 1)].copy_from_slice(&[
         st.theta[0],
         st.theta[1],

@@ -8,7 +8,7 @@ use rand::RngExt;
 
 use super::batch::Slots;
 use super::finish::Divergence;
-use super::observation::{inputs_of, write_observation};
+use super::observation::{write_observation, ObservationLanes};
 use super::{Phase, Shared, REWARD_TERMS};
 use crate::config::Range;
 use crate::metrics::MetricsAccumulator;
@@ -84,6 +84,6 @@ pub(super) fn fresh_outputs(shared: &Shared, s: &mut Slots<'_>, i: usize) {
     s.out.has_final[i] = false;
     s.out.diverged[i] = Divergence::None as u8;
     s.out.reward_terms[REWARD_TERMS * i..REWARD_TERMS * (i + 1)].fill(0.0);
-    let inputs = inputs_of(shared, s, i);
-    write_observation(shared, s, i, &inputs, false);
+    let lanes = ObservationLanes::<1>::of(shared, s, i);
+    write_observation(shared, s, i, &lanes, 0, false);
 }
