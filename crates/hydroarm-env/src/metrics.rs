@@ -121,7 +121,8 @@ impl From<&Sample> for SampleLanes<1> {
 }
 
 /// Running sums of the metrics of `L` episodes or runs, one lane each;
-/// allocation-free. [`MetricsAccumulator`] is one lane of it.
+/// allocation-free. A [`MetricsAccumulator`] holds one lane of it and that
+/// lane's impulse-recovery state, which stays in the accumulator.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MetricsLanes<const L: usize> {
     #[serde(with = "BigArray")]
@@ -164,7 +165,8 @@ impl<const L: usize> MetricsLanes<L> {
     /// Adds one control tick of length `dt` in the lanes of `on`: its sums
     /// here, and lane `l`'s impulse recoveries in `accumulators[l]`, in
     /// place (they change only around impulses, so they are not packed into
-    /// lanes). `recovery` is the recovery rule at that `dt`.
+    /// lanes; a lane past the end of `accumulators`, a block's padding, has
+    /// none). `recovery` is the recovery rule at that `dt`.
     #[inline(always)]
     pub fn add(
         &mut self,
@@ -266,7 +268,8 @@ impl MetricsAccumulator {
         let on = [true];
         let lanes = SampleLanes::from(s);
         let e = [lanes.tracking[0].0, lanes.tracking[1].0];
-        (self.recovery).add(&e, &lanes.onsets, &self.sums.count, recovery, on);
+        self.recovery
+            .add(&e, &lanes.onsets, &self.sums.count, recovery, on);
         self.sums.add_sums(&lanes, dt, Mask(on));
     }
 
