@@ -109,10 +109,13 @@ pub struct Traces {
     pub dt_ctrl: f64,
     /// `t_k` (s).
     pub t: Vec<f64>,
-    /// Per-tick vectors, by name: `theta, theta_dot, theta_d, theta_d_dot,
-    /// theta_d_ddot, xhat1, xhat2, xhat3, x3, d, tau_w, tau, current`
-    /// (`current` is the water's velocity `u_c = [u_x, u_y]`, m/s).
-    pub columns: Vec<(&'static str, Vec<f64>)>,
+    /// The vector traces of [`TRACE_NAMES`], one after the other, each
+    /// `2 room` values of which the first `2 len` are samples
+    /// ([`Traces::get`], [`Traces::columns`]).
+    values: Vec<f64>,
+    /// Samples each trace has room for in `values`: `len` once the run is
+    /// finished, so that equal traces compare equal.
+    room: usize,
     /// The sample index of every impulse event's first tick (repeated if
     /// several start at one tick), increasing.
     pub onsets: Vec<usize>,
@@ -137,27 +140,81 @@ pub const TRACE_NAMES: [&str; 13] = [
     "current",
 ];
 
+/// `len` zeros, in memory that the kernel may back with transparent huge
+/// pages (on Linux, where `madvise` asks for them) when it holds at most
+/// [`HUGE_PAGE_TRACES`] bytes. A 20 s paper run records 42 MB of traces:
+/// faulted in 4 KiB at a time, they cost about a fifth of the run
+/// (docs/model.md §6.3).
+fn zeroed_in_huge_pages(len: usize) -> Vec<f64> {
+    // `vec![0.0; n]` asks the allocator for zeroed memory: a large block is
+    // mapped afresh and not yet touched, so the advice comes before any fault.
+    let mut v = vec![0.0; len];
+    #[cfg(target_os = "linux")]
+    if std::mem::size_of_val(v.as_slice()) <= HUGE_PAGE_TRACES {
+        advise_huge_pages(&mut v);
+    }
+    v
+}
+
+/// The largest traces (bytes) asked to live in huge pages: a 30 s run at
+/// the default 10 kHz. Beyond, the kernel's clearing of fresh huge pages
+/// outweighed the faults they save on the test machine (docs/model.md §6.3).
+const HUGE_PAGE_TRACES: usize = 64 << 20;
+
+/// Asks for huge pages over the 2 MiB-aligned part of `v`, if it spans at
+/// least two; a kernel without them (or with them off) refuses, which
+/// changes nothing.
+#[cfg(target_os = "linux")]
+fn advise_huge_pages(v: &mut [f64]) {
+    const HUGE: usize = 2 << 20;
+    let start = v.as_mut_ptr() as usize;
+    let first = start.next_multiple_of(HUGE);
+    let end = (start + std::mem::size_of_val(v)) / HUGE * HUGE;
+    if end >= first + 2 * HUGE {
+        // SAFETY: `[first, end)` lies inside `v`'s allocation, and the advice
+        // changes how the kernel backs those pages, never what they hold.
+        unsafe { libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE) };
+    }
+}
+
 impl Traces {
-    /// Room for `n` samples; [`Traces::finish`] trims the columns to the samples pushed.
+    /// Room for `n` samples; [`Traces::finish`] trims the traces to the samples pushed.
     fn with_len(n: usize, dt_ctrl: f64, recovery: RecoveryConfig) -> Self {
         Self {
             dt_ctrl,
             t: Vec::with_capacity(n),
-            columns: TRACE_NAMES
-                .iter()
-                .map(|&name| (name, vec![0.0; 2 * n]))
-                .collect(),
+            values: zeroed_in_huge_pages(TRACE_NAMES.len() * 2 * n),
+            room: n,
             onsets: Vec::new(),
             recovery,
         }
     }
 
     fn finish(mut self) -> Self {
-        let n = self.t.len();
-        for (_, column) in &mut self.columns {
-            column.truncate(2 * n);
-        }
+        self.compact();
         self
+    }
+
+    /// Moves each trace down to room for exactly its samples.
+    fn compact(&mut self) {
+        let n = self.t.len();
+        if self.room == n {
+            return;
+        }
+        for c in 1..TRACE_NAMES.len() {
+            let from = 2 * c * self.room;
+            self.values.copy_within(from..from + 2 * n, 2 * c * n);
+        }
+        self.values.truncate(TRACE_NAMES.len() * 2 * n);
+        self.room = n;
+    }
+
+    /// Keeps the first `n` samples (all of them if there are fewer) and the
+    /// impulse events among them.
+    pub fn truncate(&mut self, n: usize) {
+        self.t.truncate(n);
+        self.onsets.retain(|&k| k < self.t.len());
+        self.compact();
     }
 
     fn push(&mut self, r: &TickRecord) {
@@ -165,6 +222,8 @@ impl Traces {
             // Rare (a few events per run): not worth reserving for.
             self.onsets.push(self.t.len());
         }
+        let k = 2 * self.t.len();
+        assert!(k < 2 * self.room, "traces sized for {} samples", self.room);
         self.t.push(r.t);
         let values = [
             r.state.theta,
@@ -181,20 +240,31 @@ impl Traces {
             r.tau,
             Vector2::from(r.current.velocity),
         ];
-        let k = 2 * (self.t.len() - 1);
-        for ((_, column), v) in self.columns.iter_mut().zip(values) {
-            // The columns are sized once (`with_len`); this writes in place.
-            column[k] = v[0];
-            column[k + 1] = v[1];
+        // The traces are sized once (`with_len`); this writes in place.
+        for (trace, v) in self.values.chunks_exact_mut(2 * self.room).zip(values) {
+            trace[k] = v[0];
+            trace[k + 1] = v[1];
         }
     }
 
     /// The trace called `name`.
     pub fn get(&self, name: &str) -> Option<&[f64]> {
-        self.columns
+        let c = TRACE_NAMES.iter().position(|&n| n == name)?;
+        Some(self.trace(c))
+    }
+
+    /// The samples of trace `c` of [`TRACE_NAMES`].
+    fn trace(&self, c: usize) -> &[f64] {
+        let from = 2 * c * self.room;
+        &self.values[from..from + 2 * self.len()]
+    }
+
+    /// Every vector trace with its name, in [`TRACE_NAMES`] order.
+    pub fn columns(&self) -> impl Iterator<Item = (&'static str, &[f64])> + '_ {
+        TRACE_NAMES
             .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, v)| v.as_slice())
+            .enumerate()
+            .map(|(c, &name)| (name, self.trace(c)))
     }
 
     /// Number of samples.
@@ -362,6 +432,7 @@ impl Run<'_> {
 mod tests {
     use super::*;
     use hydroarm_control::ObserverParams;
+    use hydroarm_scenario::{DisturbanceConfig, ImpulsesConfig};
 
     #[test]
     fn a_diverging_run_stops_with_a_flag_and_trimmed_finite_traces() {
@@ -385,10 +456,60 @@ mod tests {
         assert!(out.diverged);
         let n = out.traces.len();
         assert!(n < 50_001, "stopped early: {n} samples");
-        for (name, column) in &out.traces.columns {
+        for (name, column) in out.traces.columns() {
             assert_eq!(column.len(), 2 * n, "{name}");
         }
         let theta = out.traces.get("theta").unwrap();
         assert!(theta.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn truncated_traces_keep_each_trace_s_first_samples_and_their_onsets() {
+        let config = EvaluateConfig {
+            scenario: ScenarioConfig {
+                disturbance: DisturbanceConfig::Sum {
+                    terms: vec![
+                        DisturbanceConfig::Paper {},
+                        DisturbanceConfig::Impulses(ImpulsesConfig {
+                            rate: 200.0,
+                            ..Default::default()
+                        }),
+                    ],
+                },
+                ..ScenarioConfig::paper()
+            },
+            duration: 0.05,
+            seed: 3,
+            ..Default::default()
+        };
+        let full = evaluate(&config).unwrap().traces;
+        assert_eq!(full.len(), 501);
+        let cut = 200;
+        assert!(full.onsets.iter().any(|&k| k < cut) && full.onsets.iter().any(|&k| k >= cut));
+        let mut short = full.clone();
+        short.truncate(cut);
+        assert_eq!(short.len(), cut);
+        assert_eq!(short.t, full.t[..cut]);
+        let kept: Vec<usize> = full.onsets.iter().copied().filter(|&k| k < cut).collect();
+        assert_eq!(short.onsets, kept);
+        let names: Vec<&str> = short.columns().map(|(name, _)| name).collect();
+        assert_eq!(names, TRACE_NAMES);
+        for (name, column) in short.columns() {
+            let whole = full.get(name).unwrap();
+            assert_eq!(column, &whole[..2 * cut], "{name}");
+            assert_eq!(short.get(name), Some(column));
+        }
+        // Each trace holds its own quantity, not a neighbour's.
+        assert_ne!(short.get("theta"), short.get("theta_dot"));
+        assert_eq!(short.get("unknown"), None);
+        // Cut to the same samples, two traces compare equal; more samples than
+        // there are change nothing.
+        let mut again = full.clone();
+        again.truncate(cut + 100);
+        again.truncate(cut);
+        assert_eq!(again, short);
+        let mut same = full.clone();
+        same.truncate(10 * full.len());
+        assert_eq!(same, full);
     }
 }

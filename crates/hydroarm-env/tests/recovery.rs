@@ -114,11 +114,7 @@ fn the_same_bits_in_evaluate_in_any_batch_and_through_a_snapshot() {
     .unwrap();
     let mut trimmed = eval.traces.clone();
     let n = trimmed.len() - 1;
-    trimmed.t.pop();
-    for (_, c) in trimmed.columns.iter_mut() {
-        c.truncate(2 * n);
-    }
-    trimmed.onsets.retain(|&k| k < n);
+    trimmed.truncate(n);
     assert!(batch[0].recovery_impulses[0] > 0.0);
     assert_eq!(batch[0], trimmed.metrics(0.0));
     // A snapshot taken mid-episode carries the recovery state with the sums.

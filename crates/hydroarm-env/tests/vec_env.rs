@@ -228,10 +228,7 @@ fn assert_zero_residual_matches_evaluate(config: EnvConfig, baseline: BaselineCo
     let m = env.episode_metrics(0);
     assert_eq!(m.samples, env.episode_steps() * config.frame_skip as u64);
     let mut trimmed = eval.traces.clone();
-    trimmed.t.pop();
-    for (_, c) in trimmed.columns.iter_mut() {
-        c.truncate(c.len() - 2);
-    }
+    trimmed.truncate(trimmed.len() - 1);
     assert_eq!(m, trimmed.metrics(0.0));
 }
 

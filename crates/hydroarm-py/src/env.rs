@@ -149,9 +149,9 @@ impl PyEvaluation {
         let tr = &self.inner.traces;
         let d = PyDict::new(py);
         d.set_item("t", PyArray1::from_slice(py, &tr.t))?;
-        for (name, column) in &tr.columns {
+        for (name, column) in tr.columns() {
             d.set_item(
-                *name,
+                name,
                 PyArray1::from_slice(py, column).reshape([tr.len(), 2])?,
             )?;
         }
