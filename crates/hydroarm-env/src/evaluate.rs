@@ -109,13 +109,11 @@ pub struct Traces {
     pub dt_ctrl: f64,
     /// `t_k` (s).
     pub t: Vec<f64>,
-    /// The vector traces of [`TRACE_NAMES`], one after the other, each
-    /// `2 room` values of which the first `2 len` are samples
-    /// ([`Traces::get`], [`Traces::columns`]).
+    /// The vector traces of [`TRACE_NAMES`], one after the other, each with
+    /// room for the same number of samples ([`Traces::room`]), of which the
+    /// first `len` are recorded ([`Traces::get`], [`Traces::columns`]); the
+    /// room is `len` once the run is finished, so equal traces compare equal.
     values: Vec<f64>,
-    /// Samples each trace has room for in `values`: `len` once the run is
-    /// finished, so that equal traces compare equal.
-    room: usize,
     /// The sample index of every impulse event's first tick (repeated if
     /// several start at one tick), increasing.
     pub onsets: Vec<usize>,
@@ -142,7 +140,7 @@ pub const TRACE_NAMES: [&str; 13] = [
 
 /// `len` zeros, in memory that the kernel may back with transparent huge
 /// pages (on Linux, where `madvise` asks for them) when it holds at most
-/// [`HUGE_PAGE_TRACES`] bytes. A 20 s paper run records 42 MB of traces:
+/// [`HUGE_PAGE_TRACES`] bytes. A 20 s paper run records 42 MB of them:
 /// faulted in 4 KiB at a time, they cost about a fifth of the run
 /// (docs/model.md §6.3).
 fn zeroed_in_huge_pages(len: usize) -> Vec<f64> {
@@ -156,21 +154,33 @@ fn zeroed_in_huge_pages(len: usize) -> Vec<f64> {
     v
 }
 
-/// The largest traces (bytes) asked to live in huge pages: a 30 s run at
-/// the default 10 kHz. Beyond, the kernel's clearing of fresh huge pages
-/// outweighed the faults they save on the test machine (docs/model.md §6.3).
+/// The largest traces (bytes) asked to live in huge pages: about 32 s at
+/// the default 10 kHz (208 bytes per tick). Beyond, the kernel's clearing
+/// of fresh huge pages outweighed the faults they save on the test machine
+/// (docs/model.md §6.3).
+#[cfg(target_os = "linux")]
 const HUGE_PAGE_TRACES: usize = 64 << 20;
 
-/// Asks for huge pages over the 2 MiB-aligned part of `v`, if it spans at
-/// least two; a kernel without them (or with them off) refuses, which
-/// changes nothing.
+/// A transparent huge page on x86-64 and most 64-bit Linux targets (bytes).
+#[cfg(any(target_os = "linux", test))]
+const HUGE_PAGE: usize = 2 << 20;
+
+/// The whole huge pages inside the `bytes` from address `start`, as
+/// `(first, end)` addresses, if there are at least two.
+#[cfg(any(target_os = "linux", test))]
+fn huge_page_range(start: usize, bytes: usize) -> Option<(usize, usize)> {
+    let first = start.next_multiple_of(HUGE_PAGE);
+    let end = (start + bytes) / HUGE_PAGE * HUGE_PAGE;
+    (end >= first + 2 * HUGE_PAGE).then_some((first, end))
+}
+
+/// Asks for huge pages over the whole huge pages inside `v`
+/// ([`huge_page_range`]); a kernel without them (or with them off) refuses,
+/// which changes nothing.
 #[cfg(target_os = "linux")]
 fn advise_huge_pages(v: &mut [f64]) {
-    const HUGE: usize = 2 << 20;
-    let start = v.as_mut_ptr() as usize;
-    let first = start.next_multiple_of(HUGE);
-    let end = (start + std::mem::size_of_val(v)) / HUGE * HUGE;
-    if end >= first + 2 * HUGE {
+    let bytes = std::mem::size_of_val(v);
+    if let Some((first, end)) = huge_page_range(v.as_mut_ptr() as usize, bytes) {
         // SAFETY: `[first, end)` lies inside `v`'s allocation, and the advice
         // changes how the kernel backs those pages, never what they hold.
         unsafe { libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE) };
@@ -184,7 +194,6 @@ impl Traces {
             dt_ctrl,
             t: Vec::with_capacity(n),
             values: zeroed_in_huge_pages(TRACE_NAMES.len() * 2 * n),
-            room: n,
             onsets: Vec::new(),
             recovery,
         }
@@ -195,18 +204,22 @@ impl Traces {
         self
     }
 
+    /// Samples each trace has room for in `values`.
+    fn room(&self) -> usize {
+        self.values.len() / (2 * TRACE_NAMES.len())
+    }
+
     /// Moves each trace down to room for exactly its samples.
     fn compact(&mut self) {
-        let n = self.t.len();
-        if self.room == n {
+        let (n, room) = (self.t.len(), self.room());
+        if room == n {
             return;
         }
         for c in 1..TRACE_NAMES.len() {
-            let from = 2 * c * self.room;
+            let from = 2 * c * room;
             self.values.copy_within(from..from + 2 * n, 2 * c * n);
         }
         self.values.truncate(TRACE_NAMES.len() * 2 * n);
-        self.room = n;
     }
 
     /// Keeps the first `n` samples (all of them if there are fewer) and the
@@ -223,7 +236,6 @@ impl Traces {
             self.onsets.push(self.t.len());
         }
         let k = 2 * self.t.len();
-        assert!(k < 2 * self.room, "traces sized for {} samples", self.room);
         self.t.push(r.t);
         let values = [
             r.state.theta,
@@ -241,7 +253,8 @@ impl Traces {
             Vector2::from(r.current.velocity),
         ];
         // The traces are sized once (`with_len`); this writes in place.
-        for (trace, v) in self.values.chunks_exact_mut(2 * self.room).zip(values) {
+        let room = self.room();
+        for (trace, v) in self.values.chunks_exact_mut(2 * room).zip(values) {
             trace[k] = v[0];
             trace[k + 1] = v[1];
         }
@@ -255,7 +268,7 @@ impl Traces {
 
     /// The samples of trace `c` of [`TRACE_NAMES`].
     fn trace(&self, c: usize) -> &[f64] {
-        let from = 2 * c * self.room;
+        let from = 2 * c * self.room();
         &self.values[from..from + 2 * self.len()]
     }
 
@@ -511,5 +524,27 @@ mod tests {
         let mut same = full.clone();
         same.truncate(10 * full.len());
         assert_eq!(same, full);
+    }
+
+    #[test]
+    fn huge_page_ranges_are_whole_pages_inside_the_block() {
+        const H: usize = HUGE_PAGE;
+        // Aligned at both ends: all of it.
+        assert_eq!(huge_page_range(4 * H, 3 * H), Some((4 * H, 7 * H)));
+        // A block starting 16 bytes into a page loses that page and the
+        // partial one at its end.
+        let start = 4 * H + 16;
+        assert_eq!(huge_page_range(start, 5 * H), Some((5 * H, 9 * H)));
+        for (start, bytes) in [(start, 5 * H), (H + 4096, 40 * H + 123)] {
+            let (first, end) = huge_page_range(start, bytes).unwrap();
+            assert!(first >= start && end <= start + bytes);
+            assert_eq!((first % H, end % H), (0, 0));
+            assert!(first - start < H && start + bytes - end < H);
+        }
+        // Fewer than two whole pages inside: none.
+        assert_eq!(huge_page_range(4 * H + 16, 3 * H - 32), None);
+        assert_eq!(huge_page_range(4 * H + 16, 3 * H), Some((5 * H, 7 * H)));
+        assert_eq!(huge_page_range(0, 2 * H - 1), None);
+        assert_eq!(huge_page_range(0, 2 * H), Some((0, 2 * H)));
     }
 }
