@@ -5,6 +5,8 @@
 //! the tests); every lane goes through the same IEEE operations on every
 //! target, because Rust never contracts `a * b + c` into an FMA on its own.
 
+use std::mem::MaybeUninit;
+
 use crate::lanes::{Bits, Lanes};
 
 /// `1.5 · 2^52`: adding it to a float of magnitude below `2^51` rounds it to
@@ -24,26 +26,36 @@ const SIGN_BIT: u64 = 1 << 63;
 /// rule (what bounds a block of lanes).
 #[inline(always)]
 pub fn horner<const L: usize, const N: usize>(z: Lanes<L>, c: &[f64; N]) -> Lanes<L> {
-    // Level 0: the pairs; then combine neighbours with z², z⁴, …
-    let mut terms = [Lanes::splat(0.0); N];
+    // Level 0: the pairs; then combine neighbours with z², z⁴, … Each level
+    // reads only the entries the one before it wrote, so the array starts
+    // uninitialised: zeroing it was a `memset` per call in the block loop.
+    const { assert!(N > 0, "a polynomial has at least one coefficient") };
+    let mut terms = [const { MaybeUninit::<Lanes<L>>::uninit() }; N];
     let mut n = 0;
     while 2 * n < N {
-        terms[n] = if 2 * n + 1 < N {
+        terms[n].write(if 2 * n + 1 < N {
             z * c[2 * n + 1] + c[2 * n]
         } else {
             Lanes::splat(c[2 * n])
-        };
+        });
         n += 1;
     }
+    // Entries `0..n` are initialised: level 0 wrote them, and each level
+    // below reads entries under its `n` and writes under the next, smaller.
+    let term = |terms: &[MaybeUninit<Lanes<L>>; N], k: usize| {
+        // SAFETY: called only for `k < n` (above).
+        unsafe { terms[k].assume_init() }
+    };
     let mut power = z * z;
     while n > 1 {
         let mut m = 0;
         while 2 * m < n {
-            terms[m] = if 2 * m + 1 < n {
-                terms[2 * m + 1] * power + terms[2 * m]
+            let t = if 2 * m + 1 < n {
+                term(&terms, 2 * m + 1) * power + term(&terms, 2 * m)
             } else {
-                terms[2 * m]
+                term(&terms, 2 * m)
             };
+            terms[m].write(t);
             m += 1;
         }
         n = m;
@@ -51,7 +63,7 @@ pub fn horner<const L: usize, const N: usize>(z: Lanes<L>, c: &[f64; N]) -> Lane
             power = power * power;
         }
     }
-    terms[0]
+    term(&terms, 0)
 }
 
 /// Taylor coefficients of `sin r / r` in `z = r²`, to `r^17`.
