@@ -146,10 +146,10 @@ pub const TRACE_NAMES: [&str; 13] = [
 fn zeroed_in_huge_pages(len: usize) -> Vec<f64> {
     // `vec![0.0; n]` asks the allocator for zeroed memory: a large block is
     // mapped afresh and not yet touched, so the advice comes before any fault.
-    let mut v = vec![0.0; len];
+    let v = vec![0.0; len];
     #[cfg(target_os = "linux")]
     if std::mem::size_of_val(v.as_slice()) <= HUGE_PAGE_TRACES {
-        advise_huge_pages(&mut v);
+        advise_huge_pages(&v);
     }
     v
 }
@@ -178,9 +178,9 @@ fn huge_page_range(start: usize, bytes: usize) -> Option<(usize, usize)> {
 /// ([`huge_page_range`]); a kernel without them (or with them off) refuses,
 /// which changes nothing.
 #[cfg(target_os = "linux")]
-fn advise_huge_pages(v: &mut [f64]) {
+fn advise_huge_pages(v: &[f64]) {
     let bytes = std::mem::size_of_val(v);
-    if let Some((first, end)) = huge_page_range(v.as_mut_ptr() as usize, bytes) {
+    if let Some((first, end)) = huge_page_range(v.as_ptr() as usize, bytes) {
         // SAFETY: `[first, end)` lies inside `v`'s allocation, and the advice
         // changes how the kernel backs those pages, never what they hold.
         unsafe { libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE) };
