@@ -32,14 +32,18 @@ impl<const L: usize> Default for AbsStats<L> {
 }
 
 impl<const L: usize> AbsStats<L> {
-    /// Adds `x` in the lanes of `on`.
+    /// Adds `x` in the lanes of `on`. A lane not in `on` adds `+0` to each
+    /// sum and to the maximum, which leaves their bits as they were (every
+    /// one is `+0` or more), so one select per value serves all three.
     #[inline(always)]
     fn add(&mut self, x: &Pair<L>, on: Mask<L>) {
         for j in 0..2 {
-            let a = x[j].abs();
-            self.sum_abs[j] = on.select(self.sum_abs[j] + a, self.sum_abs[j]);
-            self.sum_sq[j] = on.select(self.sum_sq[j] + a * a, self.sum_sq[j]);
-            self.max_abs[j] = on.select(self.max_abs[j].zip(a, f64::max), self.max_abs[j]);
+            let a = on.select(x[j].abs(), Lanes::splat(0.0));
+            self.sum_abs[j] = self.sum_abs[j] + a;
+            self.sum_sq[j] = self.sum_sq[j] + a * a;
+            // `f64::max` of values of at least `+0`, by one comparison: a
+            // NaN `a` compares false and keeps the maximum, as `f64::max` does.
+            self.max_abs[j] = a.gt(self.max_abs[j]).select(a, self.max_abs[j]);
         }
     }
 
@@ -205,12 +209,13 @@ impl<const L: usize> MetricsLanes<L> {
         self.torque.add(&s.tau, on);
         // Σ (Δτ)² over consecutive samples, divided by dt² once in `finish`.
         let chatter = on & self.has_last;
+        // As in `AbsStats::add`, a lane not counted adds `+0`.
+        let zero = Lanes::splat(0.0);
         for j in 0..2 {
-            let energy = self.energy[j] + (s.tau[j] * s.theta_dot[j]).abs() * dt;
-            self.energy[j] = on.select(energy, self.energy[j]);
-            let step = s.tau[j] - self.last_tau[j];
-            self.chatter_sq[j] =
-                chatter.select(self.chatter_sq[j] + step * step, self.chatter_sq[j]);
+            let power = on.select((s.tau[j] * s.theta_dot[j]).abs(), zero);
+            self.energy[j] = self.energy[j] + power * dt;
+            let step = chatter.select(s.tau[j] - self.last_tau[j], zero);
+            self.chatter_sq[j] = self.chatter_sq[j] + step * step;
             self.last_tau[j] = on.select(s.tau[j], self.last_tau[j]);
         }
         self.has_last = self.has_last | on;
