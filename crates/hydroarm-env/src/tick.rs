@@ -22,9 +22,10 @@
 use hydroarm_control::{Baseline, CommandLanes, GainLanes, ObserverLanes, ObserverState};
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::{Current, Flow, Model, State, StateLanes};
-use hydroarm_scenario::{CurrentSignal, RefSample, Scenario, ScenarioLanes, ScenarioRng};
+use hydroarm_scenario::{
+    standard_normal, CurrentSignal, RefSample, Scenario, ScenarioLanes, ScenarioRng,
+};
 use nalgebra::Vector2;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_in, invalid, Result};
@@ -63,7 +64,7 @@ pub fn measure(state: &State, settings: &LoopSettings, rng: &mut ScenarioRng) ->
     let mut y = state.theta;
     if settings.sensor_noise > 0.0 {
         for j in 0..2 {
-            let n: f64 = StandardNormal.sample(rng);
+            let n = standard_normal(rng);
             y[j] += settings.sensor_noise * n;
         }
     }
@@ -545,7 +546,7 @@ pub fn tick<const L: usize>(
             block.tick[l] += 1;
             if settings.sensor_noise > 0.0 {
                 for n in &mut noise {
-                    n.0[l] = StandardNormal.sample(&mut rngs[l]);
+                    n.0[l] = standard_normal(&mut rngs[l]);
                 }
             }
         }

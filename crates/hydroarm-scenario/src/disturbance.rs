@@ -27,13 +27,14 @@
 
 use nalgebra::Vector2;
 use rand::RngExt;
-use rand_distr::{Exp1, StandardNormal};
+use rand_distr::Exp1;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{
     check_duration, Fields, Lower, Result, MAX_PIECES, MAX_RATE, MAX_TIME, MAX_TORQUE, MIN_TAU_C,
     PHASE_BOUND, PHASE_DOMAIN, RATE_DOMAIN, TIME_DOMAIN, TORQUE_DOMAIN,
 };
+use crate::normal::standard_normal;
 use crate::range::UniformRange;
 use crate::rng::{child_rng, uniform, ScenarioRng};
 use crate::sines::{SineDraw, SineOscillator, SineSum};
@@ -380,7 +381,7 @@ impl OrnsteinUhlenbeck {
     /// Starts at time 0 from the stationary law `N(0, σ²)`.
     pub(crate) fn new(c: &OrnsteinUhlenbeckConfig, mut rng: ScenarioRng) -> Self {
         let sigma = Vector2::from(c.sigma);
-        let xi: [f64; 2] = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
+        let xi: [f64; 2] = [standard_normal(&mut rng), standard_normal(&mut rng)];
         Self {
             sigma,
             tau_c: c.tau_c,
@@ -396,7 +397,7 @@ impl OrnsteinUhlenbeck {
     /// The value at `t`, advancing by the exact transition over `t − t_prev`.
     /// Two exponentials are evaluated only when the step changes (by more
     /// than one part in 10⁹), so a fixed control tick costs two Gaussian draws.
-    #[inline]
+    #[inline(always)]
     pub fn sample(&mut self, t: f64) -> Vector2<f64> {
         if t.is_nan() || t <= self.t {
             return self.x;
@@ -409,8 +410,8 @@ impl OrnsteinUhlenbeck {
             self.diffusion = self.sigma * (-(-2.0 * dt / self.tau_c).exp_m1()).sqrt();
         }
         let xi: [f64; 2] = [
-            self.rng.sample(StandardNormal),
-            self.rng.sample(StandardNormal),
+            standard_normal(&mut self.rng),
+            standard_normal(&mut self.rng),
         ];
         self.x = self.x * self.decay + self.diffusion.component_mul(&Vector2::from(xi));
         self.t = t;

@@ -7,7 +7,7 @@
 
 use hydroarm_numerics::{Lanes, Mask, Pair};
 
-use crate::disturbance::{Disturbance, Impulses};
+use crate::disturbance::{Disturbance, Impulses, OrnsteinUhlenbeck};
 use crate::quintic::QuinticSpline;
 use crate::reference::Reference;
 use crate::scenario::Scenario;
@@ -349,6 +349,14 @@ fn oscillator_mut(term: &mut Disturbance) -> Option<&mut SineOscillator> {
     }
 }
 
+/// The Ornstein–Uhlenbeck noise of `term`, if it is one.
+fn noise_mut(term: &mut Disturbance) -> Option<&mut OrnsteinUhlenbeck> {
+    match term {
+        Disturbance::OrnsteinUhlenbeck(n) => Some(n),
+        _ => None,
+    }
+}
+
 /// The impulse train of `term`, if it is one.
 fn impulses(term: &Disturbance) -> Option<&Impulses> {
     match term {
@@ -362,8 +370,10 @@ fn impulses(term: &Disturbance) -> Option<&Impulses> {
 /// bits of [`Disturbance::sample`]). A term that is an impulse train in
 /// every lane holds each lane's present load and onset-free interval, so a
 /// lane looks its train up only when its time leaves them; a term that is a
-/// sine oscillator in every lane (sines or a bias) is rotated in lanes. The
-/// other terms, and every lane of other blocks, sample their own.
+/// sine oscillator in every lane (sines or a bias) is rotated in lanes. A
+/// term that is Ornstein–Uhlenbeck noise in every lane is advanced lane by
+/// lane, each from its own generator, by a direct call (it has no events to
+/// count). The other terms, and every lane of other blocks, sample their own.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DisturbanceLanes<const L: usize> {
     /// Number of terms of every lane's sum; 0 when the lanes differ.
@@ -372,6 +382,8 @@ pub struct DisturbanceLanes<const L: usize> {
     impulses: Option<(usize, HoldLanes<L>)>,
     /// The first term that is a sine oscillator in every lane, with its lanes.
     sines: Option<(usize, SineLanes<L>)>,
+    /// The first term that is Ornstein–Uhlenbeck noise in every lane.
+    noise: Option<usize>,
     /// Whether a lane's disturbance has impulse events: without, no lane has
     /// onsets to count.
     events: bool,
@@ -387,6 +399,7 @@ impl<const L: usize> DisturbanceLanes<L> {
                 terms: 0,
                 impulses: None,
                 sines: None,
+                noise: None,
                 events: false,
             };
         };
@@ -410,10 +423,16 @@ impl<const L: usize> DisturbanceLanes<L> {
             )
             .map(|o| (k, o))
         });
+        let noise = (0..n).find(|&k| {
+            lanes
+                .iter()
+                .all(|s| matches!(terms(&s.disturbance)[k], Disturbance::OrnsteinUhlenbeck(_)))
+        });
         Self {
             terms: n,
             impulses,
             sines,
+            noise,
             events: lanes.iter().any(|s| s.disturbance.has_events()),
         }
     }
@@ -478,6 +497,18 @@ impl<const L: usize> DisturbanceLanes<L> {
             if let Some((_, lanes)) = self.sines.as_mut().filter(|(k, _)| *k == i) {
                 let x = rotate_or_sample(lanes, i, scenarios, t, on);
                 sum = [sum[0] + x[0], sum[1] + x[1]];
+                continue;
+            }
+            if self.noise == Some(i) {
+                for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+                    if let Some(noise) = noise_mut(&mut terms_mut(&mut scenario.disturbance)[i]) {
+                        if on.0[l] {
+                            let v = noise.sample(t.0[l]);
+                            sum[0].0[l] += v[0];
+                            sum[1].0[l] += v[1];
+                        }
+                    }
+                }
                 continue;
             }
             for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
@@ -704,41 +735,52 @@ mod tests {
         };
         let bias = DisturbanceConfig::Bias(BiasConfig::default());
         // (disturbance, whether the terms go in lanes, the impulse term's
-        // index, the sine term's index)
+        // index, the sine term's index, the noise term's index)
         let cases = [
-            (tracking.clone(), true, Some(2), Some(0)),
+            (tracking.clone(), true, Some(2), Some(0), Some(1)),
             (
                 sum(vec![dense_impulses(), ou.clone(), tracking]),
                 true,
                 Some(0),
                 None,
+                Some(1),
             ),
             (
                 sum(vec![ou.clone(), dense_impulses(), dense_impulses()]),
                 true,
                 Some(1),
                 None,
+                Some(0),
             ),
             (
-                sum(vec![ou.clone(), DisturbanceConfig::Paper {}]),
+                sum(vec![DisturbanceConfig::Paper {}, ou.clone(), ou.clone()]),
                 true,
                 None,
                 None,
+                Some(1),
             ),
-            (sum(vec![bias.clone(), sines(4), bias]), true, None, Some(0)),
-            (sum(vec![sines(5), sines(1)]), true, None, Some(1)),
-            (sum(vec![]), false, None, None),
-            (dense_impulses(), false, None, None),
-            (sines(2), false, None, None),
-            (DisturbanceConfig::Paper {}, false, None, None),
+            (
+                sum(vec![bias.clone(), sines(4), bias]),
+                true,
+                None,
+                Some(0),
+                None,
+            ),
+            (sum(vec![sines(5), sines(1)]), true, None, Some(1), None),
+            (sum(vec![]), false, None, None, None),
+            (dense_impulses(), false, None, None, None),
+            (sines(2), false, None, None, None),
+            (ou.clone(), false, None, None, None),
+            (DisturbanceConfig::Paper {}, false, None, None, None),
         ];
-        for (disturbance, in_lanes, impulse_term, sine_term) in cases {
+        for (disturbance, in_lanes, impulse_term, sine_term, noise_term) in cases {
             let mut lanes_of = disturbed(&disturbance, 3);
             let mut alone = lanes_of.clone();
             let mut lanes = DisturbanceLanes::<4>::new(&lanes_of);
             assert_eq!(lanes.terms > 0, in_lanes, "{disturbance:?}");
             assert_eq!(lanes.impulses.map(|(k, _)| k), impulse_term);
             assert_eq!(lanes.sines.map(|(k, _)| k), sine_term);
+            assert_eq!(lanes.noise, noise_term);
             // Only disturbances with impulse trains count onsets.
             assert_eq!(lanes.events, has_impulses(&disturbance), "{disturbance:?}");
             let mut d = [Lanes::splat(7.0); 2];
@@ -824,8 +866,12 @@ mod tests {
             1,
         ));
         let lanes = DisturbanceLanes::<4>::new(&s);
-        // Same length: in lanes, but no term is an impulse train in every lane.
-        assert_eq!((lanes.terms, lanes.impulses.map(|(k, _)| k)), (2, None));
+        // Same length: in lanes, but no term is an impulse train, or noise,
+        // in every lane.
+        assert_eq!(
+            (lanes.terms, lanes.impulses.map(|(k, _)| k), lanes.noise),
+            (2, None, None)
+        );
         s.extend(disturbed(&DisturbanceConfig::Paper {}, 1));
         assert_eq!(DisturbanceLanes::<4>::new(&s).terms, 0);
         // Lanes past L do not count.

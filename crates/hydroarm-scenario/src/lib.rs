@@ -30,6 +30,7 @@ mod current;
 mod disturbance;
 mod error;
 mod lanes;
+mod normal;
 mod quintic;
 mod range;
 mod reference;
@@ -48,6 +49,7 @@ pub use disturbance::{
 pub use error::{Result, ScenarioError};
 pub use lanes::{DisturbanceLanes, ReferenceLanes, ScenarioLanes, SplineLanes};
 pub use nalgebra::Vector2;
+pub use normal::standard_normal;
 pub use quintic::QuinticSpline;
 pub use range::UniformRange;
 pub use reference::{
