@@ -16,7 +16,7 @@ use crate::rng::ScenarioRng;
 
 /// A draw of the standard normal law from `rng`: the value and the stream
 /// use of `rng.sample(rand_distr::StandardNormal)`. The box test that
-/// accepts 98.8 % of draws is inline; the rest, out of line.
+/// accepts 98.5 % of draws is inline; the rest, out of line.
 #[inline(always)]
 pub fn standard_normal(rng: &mut ScenarioRng) -> f64 {
     // One iteration of rand_distr's `ziggurat` (symmetric): 8 bits choose
@@ -212,7 +212,7 @@ mod tests {
 
     #[test]
     fn draws_have_the_bits_and_stream_use_of_rand_distr() {
-        // 4 M draws: about 48,000 go to the density test and 1,000 to the tail.
+        // 4 M draws: about 59,000 go to the density test and 1,000 to the tail.
         let (mut tested, mut tails) = (0, 0);
         for seed in 0..4 {
             let mut ours = stream_rng(seed, 5);
