@@ -19,16 +19,21 @@ use crate::rng::ScenarioRng;
 /// accepts 98.5 % of draws is inline; the rest, out of line.
 #[inline(always)]
 pub fn standard_normal(rng: &mut ScenarioRng) -> f64 {
-    // One iteration of rand_distr's `ziggurat` (symmetric): 8 bits choose
-    // the box, the top 52 give `u` in [−1, 1).
-    let bits = rng.next_u64();
-    let i = (bits & 0xff) as usize;
-    let u = f64::from_bits((bits >> 12) | (1024 << 52)) - 3.0;
-    let x = u * ZIG_NORM_X[i];
+    let (i, u, x) = box_draw(rng.next_u64());
     if x.abs() < ZIG_NORM_X[i + 1] {
         return x;
     }
     beyond_the_box(rng, i, u, x)
+}
+
+/// One iteration of rand_distr's `ziggurat` (symmetric) from its word
+/// `bits`: the box `i` (8 bits), `u` in [−1, 1) (the top 52) and
+/// `x = u · ZIG_NORM_X[i]`, accepted at once when `|x| < ZIG_NORM_X[i + 1]`.
+#[inline(always)]
+fn box_draw(bits: u64) -> (usize, f64, f64) {
+    let i = (bits & 0xff) as usize;
+    let u = f64::from_bits((bits >> 12) | (1024 << 52)) - 3.0;
+    (i, u, u * ZIG_NORM_X[i])
 }
 
 /// The rest of an iteration whose `x` fell outside box `i`'s core: the
@@ -218,10 +223,8 @@ mod tests {
             let mut ours = stream_rng(seed, 5);
             let mut theirs = ours.clone();
             for _ in 0..1_000_000 {
-                let bits = ours.clone().next_u64();
-                let i = (bits & 0xff) as usize;
-                let u = f64::from_bits((bits >> 12) | (1024 << 52)) - 3.0;
-                if (u * ZIG_NORM_X[i]).abs() >= ZIG_NORM_X[i + 1] {
+                let (i, _, x) = box_draw(ours.clone().next_u64());
+                if x.abs() >= ZIG_NORM_X[i + 1] {
                     if i == 0 {
                         tails += 1;
                     } else {
