@@ -113,6 +113,7 @@ fn metrics(p: &mut Parts<'_>, n: usize) {
     let rule = RecoveryConfig::default().rule(DT);
     let mut acc = MetricsLanes::<L>::default();
     let mut accumulators = [MetricsAccumulator::default(); L];
+    let mut pending = MetricsLanes::<L>::pending(&accumulators);
     let v = |x: f64| [Lanes::from_fn(|l| x + 1e-3 * l as f64), Lanes::splat(-x)];
     let sample = SampleLanes {
         tracking: v(1e-3),
@@ -130,6 +131,7 @@ fn metrics(p: &mut Parts<'_>, n: usize) {
             DT,
             &rule,
             Mask::splat(true),
+            &mut pending,
             &mut accumulators,
         );
     }

@@ -170,7 +170,11 @@ impl<const L: usize> MetricsLanes<L> {
     /// here, and lane `l`'s impulse recoveries in `accumulators[l]`, in
     /// place (they change only around impulses, so they are not packed into
     /// lanes; a lane past the end of `accumulators`, a block's padding, has
-    /// none). `recovery` is the recovery rule at that `dt`.
+    /// none). `recovery` is the recovery rule at that `dt`. `pending` holds
+    /// the lanes with impulses not yet recovered
+    /// ([`MetricsLanes::pending`]) and is kept up to date: a tick with no
+    /// onset in a lane not pending leaves its recoveries as they are, so
+    /// such a tick does not look at the accumulators.
     #[inline(always)]
     pub fn add(
         &mut self,
@@ -178,18 +182,34 @@ impl<const L: usize> MetricsLanes<L> {
         dt: f64,
         recovery: &RecoveryRule,
         on: Mask<L>,
+        pending: &mut Mask<L>,
         accumulators: &mut [MetricsAccumulator],
     ) {
-        // Sample `count[l]` of each lane (counted from 0) for the recovery time.
-        for (l, acc) in accumulators.iter_mut().enumerate().take(L) {
-            if on.0[l] {
-                let e = [s.tracking[0].0[l], s.tracking[1].0[l]];
-                acc.recovery
-                    .lane(0)
-                    .add(e, s.onsets[l], self.count[l], recovery);
+        let onset = Mask(std::array::from_fn(|l| s.onsets[l] > 0));
+        let busy = on & (onset | *pending);
+        if busy.any() {
+            // Sample `count[l]` of each lane (counted from 0) for the
+            // recovery time.
+            for (l, acc) in accumulators.iter_mut().enumerate().take(L) {
+                if busy.0[l] {
+                    let e = [s.tracking[0].0[l], s.tracking[1].0[l]];
+                    let lane = acc.recovery.lane(0);
+                    lane.add_busy(e, s.onsets[l], self.count[l], recovery);
+                    pending.0[l] = lane.pending();
+                }
             }
         }
         self.add_sums(s, dt, on);
+    }
+
+    /// The lanes of `accumulators` with impulses not yet recovered, which
+    /// [`MetricsLanes::add`] looks at whether or not a tick has an onset.
+    pub fn pending(accumulators: &[MetricsAccumulator]) -> Mask<L> {
+        let mut pending = Mask::splat(false);
+        for (l, acc) in accumulators.iter().enumerate().take(L) {
+            pending.0[l] = acc.recovery.pending(0);
+        }
+        pending
     }
 
     /// The sums of [`MetricsLanes::add`].
@@ -452,5 +472,85 @@ mod tests {
         // Δτ/dt: joint 0: 4, −8 → RMS sqrt((16+64)/2) ; joint 1: 8, −4.
         assert!((m.chattering[0] - 40f64.sqrt()).abs() < 1e-12);
         assert!((m.chattering[1] - 40f64.sqrt()).abs() < 1e-12);
+    }
+
+    /// A block's lanes, gathered for steps of several ticks, keep each
+    /// lane's sums and impulse recoveries as its own accumulator does, tick
+    /// for tick: errors that cross the tolerance often, onsets at any tick
+    /// of a step, lanes that skip ticks, and a padding lane.
+    #[test]
+    fn lanes_accumulate_as_each_lane_alone() {
+        const L: usize = 4;
+        let rule = crate::RecoveryConfig {
+            tolerance: 1.0,
+            hold: 0.05,
+        }
+        .rule(0.01);
+        assert_eq!(rule.hold_ticks, 5);
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut alone = [MetricsAccumulator::default(); L - 1];
+        let mut block = alone;
+        let mut e = [[0.5; 2]; L];
+        for step in 0..400 {
+            let mut lanes = MetricsLanes::<L>::gather(&block);
+            let mut pending = MetricsLanes::<L>::pending(&block);
+            for k in 0..10 {
+                let zero = [Lanes::splat(0.0); 2];
+                let mut s = SampleLanes::<L> {
+                    tracking: zero,
+                    observer_angle: zero,
+                    observer_velocity: zero,
+                    observer_disturbance: zero,
+                    tau: zero,
+                    theta_dot: zero,
+                    onsets: [0; L],
+                };
+                let mut on = Mask::splat(false);
+                for l in 0..L - 1 {
+                    on.0[l] = (step * 10 + k + l) % 7 != 0;
+                    let onsets = match uniform() {
+                        u if u < 0.04 => 1,
+                        u if u < 0.05 => 2,
+                        _ => 0,
+                    };
+                    for j in 0..2 {
+                        e[l][j] = (e[l][j] + 0.6 * (uniform() - 0.5)).clamp(0.0, 2.0);
+                    }
+                    let sample = Sample {
+                        tracking: e[l],
+                        tau: [uniform(), -uniform()],
+                        theta_dot: [uniform(), uniform()],
+                        onsets,
+                        ..Default::default()
+                    };
+                    for j in 0..2 {
+                        s.tracking[j].0[l] = sample.tracking[j];
+                        s.tau[j].0[l] = sample.tau[j];
+                        s.theta_dot[j].0[l] = sample.theta_dot[j];
+                    }
+                    s.onsets[l] = onsets;
+                    if on.0[l] {
+                        alone[l].add(&sample, 0.01, &rule);
+                    }
+                }
+                lanes.add(&s, 0.01, &rule, on, &mut pending, &mut block);
+            }
+            lanes.scatter(&mut block);
+            assert_eq!(block, alone, "step {step}");
+        }
+        // The recoveries were exercised: impulses recovered after a while,
+        // and others pending at the end.
+        let m: Vec<Metrics> = alone.iter().map(MetricsAccumulator::finish).collect();
+        assert!(m.iter().all(|m| m.recovery_impulses[0] > 20.0), "{m:?}");
+        assert!(m.iter().all(|m| m.recovery_max[0] > 0.05), "{m:?}");
+        assert!(m
+            .iter()
+            .all(|m| m.recovery_unrecovered[0] < m.recovery_impulses[0]));
     }
 }

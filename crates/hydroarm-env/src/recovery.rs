@@ -261,12 +261,20 @@ impl LaneRecovery {
     /// it is, so a tick without impulses costs a few comparisons.
     #[inline(always)]
     pub(crate) fn add(&mut self, e: [f64; 2], onsets: u32, n: u64, rule: &RecoveryRule) {
-        if onsets > 0 || self.joints[0].pending() || self.joints[1].pending() {
+        if onsets > 0 || self.pending() {
             self.add_busy(e, onsets, n, rule);
         }
     }
 
-    fn add_busy(&mut self, e: [f64; 2], onsets: u32, n: u64, rule: &RecoveryRule) {
+    /// Whether an impulse of the lane is not yet recovered: a sample with no
+    /// onset changes the lane only then.
+    #[inline(always)]
+    pub(crate) fn pending(&self) -> bool {
+        self.joints[0].pending() || self.joints[1].pending()
+    }
+
+    /// [`LaneRecovery::add`] of a lane with an onset or a pending impulse.
+    pub(crate) fn add_busy(&mut self, e: [f64; 2], onsets: u32, n: u64, rule: &RecoveryRule) {
         self.impulses += u64::from(onsets);
         for (j, joint) in self.joints.iter_mut().enumerate() {
             let below = e[j].abs() < rule.tolerance;
@@ -307,6 +315,12 @@ impl<const L: usize> RecoveryLanes<L> {
                 self.lanes[l].add([e[0][l], e[1][l]], onsets[l], n[l], rule);
             }
         }
+    }
+
+    /// Whether lane `l` has an impulse not yet recovered
+    /// ([`LaneRecovery::pending`]).
+    pub(crate) fn pending(&self, l: usize) -> bool {
+        self.lanes[l].pending()
     }
 
     /// Lane `l`.

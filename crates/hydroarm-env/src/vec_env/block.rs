@@ -243,6 +243,7 @@ impl<const W: usize> Frames<'_, W> {
         let (dt, phi) = (settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
         let mut acc = MetricsLanes::<W>::gather(metrics);
+        let mut pending = MetricsLanes::<W>::pending(metrics);
         let mut record = BlockRecord::default();
         let mut lanes = ScenarioLanes::new(scenarios);
         for _ in 0..shared.config.frame_skip {
@@ -263,7 +264,7 @@ impl<const W: usize> Frames<'_, W> {
                 &mut record,
             );
             let sample = record.samples();
-            acc.add(&sample, dt, &shared.recovery, alive, metrics);
+            acc.add(&sample, dt, &shared.recovery, alive, &mut pending, metrics);
             for j in 0..2 {
                 let t = totals.abs_e[j] + sample.tracking[j].abs();
                 totals.abs_e[j] = alive.select(t, totals.abs_e[j]);
