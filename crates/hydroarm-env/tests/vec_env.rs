@@ -441,6 +441,107 @@ fn same_step_autoreset_keeps_the_final_observation() {
     assert_eq!(env.episode_metrics(0).samples, 400);
 }
 
+/// Environment `i` of two full blocks, whose lanes are kept from one agent
+/// step to the next, equals a single environment that is given the same
+/// actions, resets and restores, step for step, through episode ends in
+/// every autoreset mode, a masked reset with new seeds and a restore.
+#[test]
+fn full_blocks_step_each_environment_as_it_steps_alone() {
+    let n = 32;
+    let (staggered, restored) = ([2, 17, 30], 5);
+    let actions =
+        |k: usize, i: usize| [0, 1].map(|c| ((k * 7 + (2 * i + c) * 3) as f64 * 0.37).sin() * 0.3);
+    for autoreset in [
+        Autoreset::SameStep,
+        Autoreset::NextStep,
+        Autoreset::Disabled,
+    ] {
+        let config = EnvConfig {
+            autoreset,
+            // Seven agent steps per episode.
+            duration: 7.0 * 5.0 * EnvConfig::default().dt_ctrl,
+            frame_skip: 5,
+            ..varied(Control::Residual)
+        };
+        // What a run shows of environment `i` after each step.
+        type View = (Vec<f32>, f64, bool, bool, bool, Vec<f32>);
+        let view = |buf: &Buffers, d: usize, i: usize| -> View {
+            (
+                buf.obs[d * i..d * (i + 1)].to_vec(),
+                buf.rewards[i],
+                buf.terminated[i],
+                buf.truncated[i],
+                buf.has_final[i],
+                buf.final_obs[d * i..d * (i + 1)].to_vec(),
+            )
+        };
+        // Steps `env` (environments `ids` of the batch) for 24 steps: a
+        // masked reset of `staggered` before step 3 and a restore of
+        // `restored` before step 11, from the batch's snapshot of
+        // environment 20 after step 4.
+        let run =
+            |env: &mut VecEnv, ids: &[usize], snapshot: &mut Option<hydroarm_env::EnvSnapshot>| {
+                let mut buf = Buffers::for_env(env);
+                let d = env.obs_dim();
+                let seeds: Vec<u64> = ids.iter().map(|&i| 5 + i as u64).collect();
+                env.reset(None, Some(&seeds), None, buf.outputs()).unwrap();
+                let mut views = vec![];
+                for k in 0..24 {
+                    if k == 3 {
+                        let mask: Vec<bool> = ids.iter().map(|i| staggered.contains(i)).collect();
+                        let seeds: Vec<u64> = ids.iter().map(|&i| 100 + i as u64).collect();
+                        env.reset(None, Some(&seeds), Some(&mask), buf.outputs())
+                            .unwrap();
+                    }
+                    if k == 11 {
+                        if let Some(j) = ids.iter().position(|&i| i == restored) {
+                            env.restore(j, snapshot.as_ref().unwrap(), buf.outputs())
+                                .unwrap();
+                        }
+                    }
+                    let a: Vec<f64> = ids.iter().flat_map(|&i| actions(k, i)).collect();
+                    env.step(&a, buf.outputs()).unwrap();
+                    if k == 4 && ids.len() == n {
+                        *snapshot = Some(env.snapshot(20).unwrap());
+                    }
+                    views.push((0..ids.len()).map(|j| view(&buf, d, j)).collect::<Vec<_>>());
+                    if autoreset == Autoreset::Disabled {
+                        // The ended episodes reset, each environment
+                        // continuing its stream.
+                        let ended: Vec<bool> = (0..ids.len())
+                            .map(|j| buf.terminated[j] || buf.truncated[j])
+                            .collect();
+                        if ended.contains(&true) {
+                            env.reset(None, None, Some(&ended), buf.outputs()).unwrap();
+                        }
+                    }
+                }
+                views
+            };
+        let mut snapshot = None;
+        let mut batch = VecEnv::new(config.clone(), n).unwrap();
+        let ids: Vec<usize> = (0..n).collect();
+        let batch_views = run(&mut batch, &ids, &mut snapshot);
+        // Every environment's episode ends at least twice, and some steps
+        // end only some of a block's.
+        let ended = |k: usize, i: usize| batch_views[k][i].2 || batch_views[k][i].3;
+        let ends = |i| (0..24).filter(|&k| ended(k, i)).count();
+        assert!((0..n).all(|i| ends(i) >= 2), "{autoreset:?}");
+        let some = |k| (0..n).any(|i| ended(k, i)) && !(0..n).all(|i| ended(k, i));
+        assert!((0..24).any(some), "{autoreset:?}");
+        for i in 0..n {
+            let mut single = VecEnv::new(config.clone(), 1).unwrap();
+            let alone = run(&mut single, &[i], &mut snapshot);
+            for (k, views) in alone.iter().enumerate() {
+                assert_eq!(
+                    batch_views[k][i], views[0],
+                    "{autoreset:?}: env {i} step {k}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn next_step_autoreset_and_disabled() {
     let base = EnvConfig {

@@ -6,6 +6,7 @@ use hydroarm_plant::Plant;
 use hydroarm_scenario::{stream_rng, Scenario, ScenarioRng};
 use serde::{Deserialize, Serialize};
 
+use super::block::KeptLanes;
 use super::{Outputs, Phase, Shared};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::tick::{Lane, BLOCK};
@@ -55,15 +56,25 @@ macro_rules! per_environment {
                 Self { $($name: (0..num_envs).map(|i| ($init)(i, init)).collect(),)* }
             }
 
-            /// Views of every part and every output buffer, for a step or a reset.
+            /// Views of every part and every output buffer, for a step or a
+            /// reset; `kept` holds the lanes kept for each full block.
             pub(super) fn slots<'a>(
                 &'a mut self,
                 out: Outputs<'a>,
                 actions: &'a [f64],
                 action_dim: usize,
                 seeds: &'a [Option<u64>],
+                kept: &'a mut [KeptLanes],
             ) -> Slots<'a> {
-                Slots { $($name: &mut self.$name,)* out, actions, action_dim, seeds, offset: 0 }
+                Slots {
+                    $($name: &mut self.$name,)*
+                    out,
+                    actions,
+                    action_dim,
+                    seeds,
+                    kept,
+                    offset: 0,
+                }
             }
         }
 
@@ -79,17 +90,23 @@ macro_rules! per_environment {
             pub(super) action_dim: usize,
             /// The seed of a reset, per environment.
             pub(super) seeds: &'a [Option<u64>],
+            /// The lanes kept for the full blocks of these environments, the
+            /// first for the first [`BLOCK`].
+            pub(super) kept: &'a mut [KeptLanes],
             /// Index in the batch of the first environment here.
             pub(super) offset: usize,
         }
 
         impl<'a> Slots<'a> {
-            /// Splits every array after the first `mid` environments.
+            /// Splits every array after the first `mid` environments, a
+            /// multiple of [`BLOCK`].
             fn split_at(self, mid: usize, obs_dim: usize) -> (Slots<'a>, Slots<'a>) {
+                debug_assert_eq!(mid % BLOCK, 0, "splits fall on block boundaries");
                 $(let $name = self.$name.split_at_mut(mid);)*
                 let out = self.out.split_at(mid, obs_dim);
                 let actions = self.actions.split_at(mid * self.action_dim);
                 let seeds = self.seeds.split_at(mid);
+                let kept = self.kept.split_at_mut((mid / BLOCK).min(self.kept.len()));
                 (
                     Slots {
                         $($name: $name.0,)*
@@ -97,6 +114,7 @@ macro_rules! per_environment {
                         actions: actions.0,
                         action_dim: self.action_dim,
                         seeds: seeds.0,
+                        kept: kept.0,
                         offset: self.offset,
                     },
                     Slots {
@@ -105,6 +123,7 @@ macro_rules! per_environment {
                         actions: actions.1,
                         action_dim: self.action_dim,
                         seeds: seeds.1,
+                        kept: kept.1,
                         offset: self.offset + mid,
                     },
                 )

@@ -14,7 +14,7 @@ use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
 use crate::metrics::{MetricsAccumulator, MetricsLanes};
-use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode, LoopSettings};
+use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode, LoopSettings, BLOCK};
 
 /// Environments at the end of a batch up to which single lanes are stepped
 /// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
@@ -61,14 +61,46 @@ impl<const W: usize> BlockTotals<W> {
     }
 }
 
+/// What the ticks of a block sample its environments' episodes with: their
+/// scenarios in lanes ([`ScenarioLanes`]: the block's analysis of the
+/// scenarios, the spline pieces and impulse holds in use, the sine
+/// oscillators) and their plants' model. Both are functions of the
+/// episodes, and the scenario lanes leave each agent step equal to the
+/// scenarios they sample, so a step from lanes kept since the last gives
+/// the bits of one from lanes built afresh (docs/model.md §6.1).
+#[derive(Debug)]
+pub(super) struct EpisodeLanes<const W: usize> {
+    scenario: ScenarioLanes<W>,
+    model: Model<W>,
+}
+
+impl<const W: usize> EpisodeLanes<W> {
+    /// Those of environments `range` of `s`.
+    fn new(s: &Slots<'_>, range: std::ops::Range<usize>) -> Self {
+        Self {
+            scenario: ScenarioLanes::new(&s.scenarios[range.clone()]),
+            model: Model::gather(&s.plants[range]),
+        }
+    }
+}
+
+/// The [`EpisodeLanes`] of a full block, kept from one agent step to the
+/// next; `None` until the next step builds them, after an environment of
+/// the block starts an episode or is restored.
+pub(super) type KeptLanes = Option<EpisodeLanes<BLOCK>>;
+
 /// One agent step of environments `start .. start + n` (`n ≤ W`) of `s`:
 /// `frame_skip` control ticks of a block of `W` lanes with each action held.
 /// Environments whose episode ended only reset (NEXT_STEP autoreset).
+/// `kept`, for a full block, holds its lanes from the step before (if none
+/// of its environments has started an episode since) and keeps them for
+/// the next.
 pub(super) fn step_block<const W: usize>(
     shared: &Shared,
     s: &mut Slots<'_>,
     start: usize,
     n: usize,
+    mut kept: Option<&mut Option<EpisodeLanes<W>>>,
 ) {
     let config = &shared.config;
     let scale = match config.control {
@@ -85,6 +117,8 @@ pub(super) fn step_block<const W: usize>(
         let i = start + l;
         s.out.has_final[i] = false;
         if s.phase[i] == Phase::Ended {
+            // Its lanes were dropped when its episode ended (or it was
+            // restored), before this step builds them again.
             reset_one(shared, s, i);
             continue;
         }
@@ -112,10 +146,24 @@ pub(super) fn step_block<const W: usize>(
         torque,
     };
     let range = start..start + n;
+    // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
+    // of this step alone); a narrower one builds its scenario lanes as it runs.
+    let (mut temporary, mut model_alone) = (None, None);
+    let (kept_lanes, model) = if W == BLOCK {
+        let slot = match &mut kept {
+            Some(kept) => &mut **kept,
+            None => &mut temporary,
+        };
+        let lanes = slot.get_or_insert_with(|| EpisodeLanes::new(s, range.clone()));
+        (Some(&mut lanes.scenario), &lanes.model)
+    } else {
+        let model = model_alone.insert(Model::gather(&s.plants[range.clone()]));
+        (None, &*model)
+    };
     let mut block = Block::<W>::gather(&s.lanes[range.clone()]);
-    let model = Model::<W>::gather(&s.plants[range.clone()]);
     let mut run = BlockRun {
         scenarios: &mut s.scenarios[range.clone()],
+        kept: kept_lanes,
         rngs: &mut s.rngs[range.clone()],
         metrics: &mut s.metrics[range],
         alive,
@@ -125,22 +173,35 @@ pub(super) fn step_block<const W: usize>(
     let observation = Frames {
         shared,
         gains: &gains,
-        model: &model,
+        model,
         drive: &drive,
     }
     .run(&mut run);
     let totals = run.totals;
+    let mut ended = false;
     for l in 0..n {
         if alive.0[l] {
-            s.lanes[start + l] = block.lane(l);
-            finish_step(shared, s, start + l, &totals.lane(l), &observation, l);
+            let i = start + l;
+            s.lanes[i] = block.lane(l);
+            finish_step(shared, s, i, &totals.lane(l), &observation, l);
+            ended |= s.out.terminated[i] || s.out.truncated[i];
         }
+    }
+    // An episode that ended has reset (SAME_STEP) or resets before its
+    // environment steps again.
+    if let Some(kept) = kept.filter(|_| ended) {
+        *kept = None;
     }
 }
 
 /// What the ticks of a block's agent step read and write.
 struct BlockRun<'a, const W: usize> {
     scenarios: &'a mut [Scenario],
+    /// The scenarios' lanes of a block of [`BLOCK`] lanes, kept in memory;
+    /// the ticks run a copy of them (a local value, which the compiler
+    /// keeps apart from memory it cannot see) and put it back. A narrower
+    /// block has none and builds its own.
+    kept: Option<&'a mut ScenarioLanes<W>>,
     rngs: &'a mut [ScenarioRng],
     metrics: &'a mut [MetricsAccumulator],
     /// Lanes still in their episode.
@@ -231,6 +292,7 @@ impl<const W: usize> Frames<'_, W> {
     ) -> ObservationLanes<W> {
         let BlockRun {
             scenarios,
+            kept,
             rngs,
             metrics,
             alive,
@@ -245,7 +307,14 @@ impl<const W: usize> Frames<'_, W> {
         let mut acc = MetricsLanes::<W>::gather(metrics);
         let mut pending = MetricsLanes::<W>::pending(metrics);
         let mut record = BlockRecord::default();
-        let mut lanes = ScenarioLanes::new(scenarios);
+        // `W` is known where this is compiled: one of the two is left.
+        let mut lanes = if W == BLOCK {
+            **kept
+                .as_mut()
+                .expect("a block of BLOCK lanes has kept lanes")
+        } else {
+            ScenarioLanes::new(scenarios)
+        };
         for _ in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
@@ -291,13 +360,19 @@ impl<const W: usize> Frames<'_, W> {
             alive = alive & !(non_finite | too_far);
         }
         acc.scatter(metrics);
-        ObservationLanes::new(
+        let observation = ObservationLanes::new(
             shared,
             self.gains,
             block,
             scenarios,
             &mut lanes.reference,
             stepped,
-        )
+        );
+        if W == BLOCK {
+            if let Some(kept) = kept {
+                **kept = lanes;
+            }
+        }
+        observation
     }
 }

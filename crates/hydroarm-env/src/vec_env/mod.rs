@@ -14,6 +14,10 @@
 //! batch size, the thread count or the instruction set: environments never
 //! share a random stream, and each is stepped by the same code.
 //!
+//! A full block keeps its scenario lanes and its plants' model from one
+//! agent step to the next (`block::EpisodeLanes`), until one of its
+//! environments ends its episode, is reset or is restored.
+//!
 //! The batch is split across threads (rayon) by splitting every array at the
 //! same block boundaries.
 //!
@@ -51,7 +55,7 @@ use crate::recovery::RecoveryRule;
 use crate::schedule::{ControllerRanges, NamedValues, Schedule};
 use crate::tick::{LoopSettings, BLOCK, HALF_BLOCK};
 use batch::{run_split, Batch, Init, Parts, Slots};
-use block::{step_block, NARROW_MAX};
+use block::{step_block, KeptLanes, NARROW_MAX};
 use reset::{fresh_outputs, reset_one};
 
 /// What every environment of the batch shares.
@@ -152,6 +156,9 @@ pub struct VecEnv {
     /// The last step's clipped actions, `action_dim` per environment.
     actions: Vec<f64>,
     seeds: Vec<Option<u64>>,
+    /// The lanes of each full block of [`BLOCK`] environments, kept across
+    /// agent steps.
+    kept: Vec<KeptLanes>,
 }
 
 impl VecEnv {
@@ -221,6 +228,7 @@ impl VecEnv {
             pool,
             actions: vec![0.0; n * action_dim],
             seeds: vec![None; n],
+            kept: (0..n / BLOCK).map(|_| None).collect(),
         })
     }
 
@@ -404,8 +412,12 @@ impl VecEnv {
             ));
         }
         self.batch.set_parts(i, snapshot.parts.clone());
+        if let Some(kept) = self.kept.get_mut(i / BLOCK) {
+            *kept = None;
+        }
         let a = self.shared.action_dim;
-        let mut slots = self.batch.slots(out, &self.actions, a, &self.seeds);
+        let kept = &mut self.kept;
+        let mut slots = self.batch.slots(out, &self.actions, a, &self.seeds, kept);
         fresh_outputs(&self.shared, &mut slots, i);
         Ok(())
     }
@@ -468,6 +480,9 @@ impl VecEnv {
             for i in 0..slots.len() {
                 if selected[slots.offset + i] {
                     reset_one(shared, slots, i);
+                    if let Some(kept) = slots.kept.get_mut(i / BLOCK) {
+                        *kept = None;
+                    }
                 }
             }
         })
@@ -507,18 +522,21 @@ impl VecEnv {
             *dst = src.clamp(-1.0, 1.0);
         }
         self.run(out, |shared, slots| {
-            for start in (0..slots.len()).step_by(BLOCK) {
+            let kept = std::mem::take(&mut slots.kept);
+            for (b, start) in (0..slots.len()).step_by(BLOCK).enumerate() {
                 let n = BLOCK.min(slots.len() - start);
                 // A remainder runs in the narrowest block that holds it: a
                 // nearly empty block costs more than its lanes in a narrower
                 // one, or one at a time.
-                if n > HALF_BLOCK {
-                    step_block::<BLOCK>(shared, slots, start, n);
+                if n == BLOCK {
+                    step_block::<BLOCK>(shared, slots, start, n, kept.get_mut(b));
+                } else if n > HALF_BLOCK {
+                    step_block::<BLOCK>(shared, slots, start, n, None);
                 } else if n > NARROW_MAX {
-                    step_block::<HALF_BLOCK>(shared, slots, start, n);
+                    step_block::<HALF_BLOCK>(shared, slots, start, n, None);
                 } else {
                     for i in start..start + n {
-                        step_block::<1>(shared, slots, i, 1);
+                        step_block::<1>(shared, slots, i, 1, None);
                     }
                 }
             }
@@ -530,7 +548,8 @@ impl VecEnv {
         let n = self.num_envs();
         out.check(n, self.shared.obs_dim)?;
         let a = self.shared.action_dim;
-        let slots = self.batch.slots(out, &self.actions, a, &self.seeds);
+        let kept = &mut self.kept;
+        let slots = self.batch.slots(out, &self.actions, a, &self.seeds, kept);
         let shared = &self.shared;
         let grain = |threads: usize| n.div_ceil(BLOCK).div_ceil(4 * threads).max(1) * BLOCK;
         match &self.pool {
