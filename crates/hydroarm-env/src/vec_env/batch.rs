@@ -99,14 +99,16 @@ macro_rules! per_environment {
 
         impl<'a> Slots<'a> {
             /// Splits every array after the first `mid` environments, a
-            /// multiple of [`BLOCK`].
+            /// multiple of [`BLOCK`] (so that each half keeps the lanes of
+            /// its own full blocks).
             fn split_at(self, mid: usize, obs_dim: usize) -> (Slots<'a>, Slots<'a>) {
                 debug_assert_eq!(mid % BLOCK, 0, "splits fall on block boundaries");
+                debug_assert_eq!(self.kept.len(), self.lanes.len() / BLOCK, "one per full block");
                 $(let $name = self.$name.split_at_mut(mid);)*
                 let out = self.out.split_at(mid, obs_dim);
                 let actions = self.actions.split_at(mid * self.action_dim);
                 let seeds = self.seeds.split_at(mid);
-                let kept = self.kept.split_at_mut((mid / BLOCK).min(self.kept.len()));
+                let kept = self.kept.split_at_mut(mid / BLOCK);
                 (
                     Slots {
                         $($name: $name.0,)*

@@ -89,6 +89,15 @@ impl<const W: usize> EpisodeLanes<W> {
 /// the block starts an episode or is restored.
 pub(super) type KeptLanes = Option<EpisodeLanes<BLOCK>>;
 
+/// Drops the kept lanes of environment `i`'s block of `kept` (the first
+/// entry for the first [`BLOCK`] environments), if it has any: its episode
+/// changed outside the block's step.
+pub(super) fn drop_kept(kept: &mut [KeptLanes], i: usize) {
+    if let Some(lanes) = kept.get_mut(i / BLOCK) {
+        *lanes = None;
+    }
+}
+
 /// One agent step of environments `start .. start + n` (`n ≤ W`) of `s`:
 /// `frame_skip` control ticks of a block of `W` lanes with each action held.
 /// Environments whose episode ended only reset (NEXT_STEP autoreset).

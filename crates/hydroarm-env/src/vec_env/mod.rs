@@ -55,7 +55,7 @@ use crate::recovery::RecoveryRule;
 use crate::schedule::{ControllerRanges, NamedValues, Schedule};
 use crate::tick::{LoopSettings, BLOCK, HALF_BLOCK};
 use batch::{run_split, Batch, Init, Parts, Slots};
-use block::{step_block, KeptLanes, NARROW_MAX};
+use block::{drop_kept, step_block, KeptLanes, NARROW_MAX};
 use reset::{fresh_outputs, reset_one};
 
 /// What every environment of the batch shares.
@@ -412,9 +412,7 @@ impl VecEnv {
             ));
         }
         self.batch.set_parts(i, snapshot.parts.clone());
-        if let Some(kept) = self.kept.get_mut(i / BLOCK) {
-            *kept = None;
-        }
+        drop_kept(&mut self.kept, i);
         let a = self.shared.action_dim;
         let kept = &mut self.kept;
         let mut slots = self.batch.slots(out, &self.actions, a, &self.seeds, kept);
@@ -480,9 +478,7 @@ impl VecEnv {
             for i in 0..slots.len() {
                 if selected[slots.offset + i] {
                     reset_one(shared, slots, i);
-                    if let Some(kept) = slots.kept.get_mut(i / BLOCK) {
-                        *kept = None;
-                    }
+                    drop_kept(slots.kept, i);
                 }
             }
         })
