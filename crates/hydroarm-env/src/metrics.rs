@@ -273,8 +273,13 @@ impl<const L: usize> MetricsLanes<L> {
     /// Writes the sums of the first lanes back into `accumulators`.
     pub fn scatter(&self, accumulators: &mut [MetricsAccumulator]) {
         for (l, acc) in accumulators.iter_mut().enumerate() {
-            acc.sums.copy_lane(0, self, l);
+            self.scatter_lane(l, acc);
         }
+    }
+
+    /// Writes the sums of lane `l` into `accumulator`.
+    pub fn scatter_lane(&self, l: usize, accumulator: &mut MetricsAccumulator) {
+        accumulator.sums.copy_lane(0, self, l);
     }
 }
 

@@ -441,13 +441,21 @@ fn same_step_autoreset_keeps_the_final_observation() {
     assert_eq!(env.episode_metrics(0).samples, 400);
 }
 
-/// Environment `i` of two full blocks, whose lanes are kept from one agent
-/// step to the next, equals a single environment that is given the same
-/// actions, resets and restores, step for step, through episode ends in
-/// every autoreset mode, a masked reset with new seeds and a restore.
+/// Environment `i` of two full blocks, whose lanes (and episode metric
+/// sums) are kept from one agent step to the next, or of a full and a
+/// padded block, equals a single environment that is given the same
+/// actions, resets and restores, step for step, in its outputs and its
+/// snapshot, through episode ends in every autoreset mode, a masked reset
+/// with new seeds and a restore.
 #[test]
 fn full_blocks_step_each_environment_as_it_steps_alone() {
-    let n = 32;
+    // Two full blocks; one and a padded block of 13, whose lanes are not kept.
+    for n in [32, 29] {
+        blocks_step_each_environment_as_it_steps_alone(n);
+    }
+}
+
+fn blocks_step_each_environment_as_it_steps_alone(n: usize) {
     let (staggered, restored) = ([2, 17, 30], 5);
     let actions =
         |k: usize, i: usize| [0, 1].map(|c| ((k * 7 + (2 * i + c) * 3) as f64 * 0.37).sin() * 0.3);
@@ -463,9 +471,10 @@ fn full_blocks_step_each_environment_as_it_steps_alone() {
             frame_skip: 5,
             ..varied(Control::Residual)
         };
-        // What a run shows of environment `i` after each step.
-        type View = (Vec<f32>, f64, bool, bool, bool, Vec<f32>);
-        let view = |buf: &Buffers, d: usize, i: usize| -> View {
+        // What a run shows of environment `i` after each step, and its
+        // complete state (the running episode's metric sums among it).
+        type View = (Vec<f32>, f64, bool, bool, bool, Vec<f32>, Vec<u8>);
+        let view = |env: &VecEnv, buf: &Buffers, d: usize, i: usize| -> View {
             (
                 buf.obs[d * i..d * (i + 1)].to_vec(),
                 buf.rewards[i],
@@ -473,6 +482,7 @@ fn full_blocks_step_each_environment_as_it_steps_alone() {
                 buf.truncated[i],
                 buf.has_final[i],
                 buf.final_obs[d * i..d * (i + 1)].to_vec(),
+                env.snapshot(i).unwrap().to_bytes(),
             )
         };
         // Steps `env` (environments `ids` of the batch) for 24 steps: a
@@ -504,7 +514,11 @@ fn full_blocks_step_each_environment_as_it_steps_alone() {
                     if k == 4 && ids.len() == n {
                         *snapshot = Some(env.snapshot(20).unwrap());
                     }
-                    views.push((0..ids.len()).map(|j| view(&buf, d, j)).collect::<Vec<_>>());
+                    views.push(
+                        (0..ids.len())
+                            .map(|j| view(env, &buf, d, j))
+                            .collect::<Vec<_>>(),
+                    );
                     if autoreset == Autoreset::Disabled {
                         // The ended episodes reset, each environment
                         // continuing its stream.
@@ -535,7 +549,7 @@ fn full_blocks_step_each_environment_as_it_steps_alone() {
             for (k, views) in alone.iter().enumerate() {
                 assert_eq!(
                     batch_views[k][i], views[0],
-                    "{autoreset:?}: env {i} step {k}"
+                    "{autoreset:?}, {n} environments: env {i} step {k}"
                 );
             }
         }

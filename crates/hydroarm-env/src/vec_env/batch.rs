@@ -37,7 +37,7 @@ macro_rules! per_environment {
         /// Every part of one environment: what its future depends on.
         #[derive(Debug, Clone, Serialize, Deserialize)]
         pub(super) struct Parts {
-            $($name: $ty,)*
+            $(pub(super) $name: $ty,)*
         }
 
         impl Batch {

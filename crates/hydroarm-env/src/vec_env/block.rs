@@ -61,17 +61,26 @@ impl<const W: usize> BlockTotals<W> {
     }
 }
 
-/// What the ticks of a block sample its environments' episodes with: their
-/// scenarios in lanes ([`ScenarioLanes`]: the block's analysis of the
-/// scenarios, the spline pieces and impulse holds in use, the sine
-/// oscillators) and their plants' model. Both are functions of the
-/// episodes, and the scenario lanes leave each agent step equal to the
-/// scenarios they sample, so a step from lanes kept since the last gives
-/// the bits of one from lanes built afresh (docs/model.md §6.1).
+/// What the ticks of a block sample its environments' episodes with, and
+/// the sums they add to: their scenarios in lanes ([`ScenarioLanes`]: the
+/// block's analysis of the scenarios, the spline pieces and impulse holds in
+/// use, the sine oscillators), their plants' model and their episodes'
+/// metric sums. The first two are functions of the episodes, and the
+/// scenario lanes leave each agent step equal to the scenarios they sample,
+/// so a step from lanes kept since the last gives the bits of one from lanes
+/// built afresh (docs/model.md §6.1).
+///
+/// While a block's lanes exist, the sums in its lanes are the episodes'
+/// and those in the environments' [`MetricsAccumulator`]s are stale (their
+/// recovery state is not: it stays there). The sums go back to the
+/// accumulators when an episode ends (its own, before it is finished) and
+/// when the lanes are dropped ([`drop_kept`], [`step_block`]); a snapshot
+/// takes an environment's from the lanes ([`kept_sums`]).
 #[derive(Debug)]
 pub(super) struct EpisodeLanes<const W: usize> {
     scenario: ScenarioLanes<W>,
     model: Model<W>,
+    sums: MetricsLanes<W>,
 }
 
 impl<const W: usize> EpisodeLanes<W> {
@@ -79,7 +88,8 @@ impl<const W: usize> EpisodeLanes<W> {
     fn new(s: &Slots<'_>, range: std::ops::Range<usize>) -> Self {
         Self {
             scenario: ScenarioLanes::new(&s.scenarios[range.clone()]),
-            model: Model::gather(&s.plants[range]),
+            model: Model::gather(&s.plants[range.clone()]),
+            sums: MetricsLanes::gather(&s.metrics[range]),
         }
     }
 }
@@ -90,11 +100,21 @@ impl<const W: usize> EpisodeLanes<W> {
 pub(super) type KeptLanes = Option<EpisodeLanes<BLOCK>>;
 
 /// Drops the kept lanes of environment `i`'s block of `kept` (the first
-/// entry for the first [`BLOCK`] environments), if it has any: its episode
-/// changed outside the block's step.
-pub(super) fn drop_kept(kept: &mut [KeptLanes], i: usize) {
-    if let Some(lanes) = kept.get_mut(i / BLOCK) {
-        *lanes = None;
+/// entry for the first [`BLOCK`] environments), if it has any, and writes
+/// their metric sums back into `metrics` (of the same environments as
+/// `kept`): its episode is about to change outside the block's step.
+pub(super) fn drop_kept(kept: &mut [KeptLanes], metrics: &mut [MetricsAccumulator], i: usize) {
+    let b = i / BLOCK;
+    if let Some(lanes) = kept.get_mut(b).and_then(Option::take) {
+        lanes.sums.scatter(&mut metrics[b * BLOCK..(b + 1) * BLOCK]);
+    }
+}
+
+/// Environment `i`'s metric sums into `accumulator` (a copy of its own, of
+/// the same environments as `kept`) if its block's lanes hold them.
+pub(super) fn kept_sums(kept: &[KeptLanes], i: usize, accumulator: &mut MetricsAccumulator) {
+    if let Some(Some(lanes)) = kept.get(i / BLOCK) {
+        lanes.sums.scatter_lane(i % BLOCK, accumulator);
     }
 }
 
@@ -158,23 +178,29 @@ pub(super) fn step_block<const W: usize>(
     // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
     // of this step alone); a narrower one builds its scenario lanes as it runs.
     let (mut temporary, mut model_alone) = (None, None);
-    let (kept_lanes, model) = if W == BLOCK {
+    let (kept_lanes, model, sums) = if W == BLOCK {
         let slot = match &mut kept {
             Some(kept) => &mut **kept,
             None => &mut temporary,
         };
         let lanes = slot.get_or_insert_with(|| EpisodeLanes::new(s, range.clone()));
-        (Some(&mut lanes.scenario), &lanes.model)
+        let EpisodeLanes {
+            scenario,
+            model,
+            sums,
+        } = lanes;
+        (Some(scenario), &*model, Some(sums))
     } else {
         let model = model_alone.insert(Model::gather(&s.plants[range.clone()]));
-        (None, &*model)
+        (None, &*model, None)
     };
     let mut block = Block::<W>::gather(&s.lanes[range.clone()]);
     let mut run = BlockRun {
         scenarios: &mut s.scenarios[range.clone()],
         kept: kept_lanes,
+        sums,
         rngs: &mut s.rngs[range.clone()],
-        metrics: &mut s.metrics[range],
+        metrics: &mut s.metrics[range.clone()],
         alive,
         block: &mut block,
         totals: BlockTotals::default(),
@@ -187,19 +213,33 @@ pub(super) fn step_block<const W: usize>(
     }
     .run(&mut run);
     let totals = run.totals;
-    let mut ended = false;
+    // Lanes of this step alone give their sums back now; kept ones, as
+    // episodes end and when they are dropped.
+    if let Some(lanes) = &temporary {
+        lanes.sums.scatter(&mut s.metrics[range]);
+    }
+    let sums = kept
+        .as_deref()
+        .and_then(Option::as_ref)
+        .map(|lanes| &lanes.sums);
+    let mut ended = Mask::<W>::splat(false);
     for l in 0..n {
         if alive.0[l] {
             let i = start + l;
             s.lanes[i] = block.lane(l);
-            finish_step(shared, s, i, &totals.lane(l), &observation, l);
-            ended |= s.out.terminated[i] || s.out.truncated[i];
+            finish_step(shared, s, i, &totals.lane(l), &observation, l, sums);
+            ended.0[l] = s.out.terminated[i] || s.out.truncated[i];
         }
     }
     // An episode that ended has reset (SAME_STEP) or resets before its
-    // environment steps again.
-    if let Some(kept) = kept.filter(|_| ended) {
-        *kept = None;
+    // environment steps again; its sums went back as it finished, the
+    // others' go back now.
+    if let Some(kept) = kept.filter(|_| ended.any()) {
+        if let Some(lanes) = kept.take() {
+            for l in (0..n).filter(|&l| alive.0[l] && !ended.0[l]) {
+                lanes.sums.scatter_lane(l, &mut s.metrics[start + l]);
+            }
+        }
     }
 }
 
@@ -211,6 +251,10 @@ struct BlockRun<'a, const W: usize> {
     /// keeps apart from memory it cannot see) and put it back. A narrower
     /// block has none and builds its own.
     kept: Option<&'a mut ScenarioLanes<W>>,
+    /// The metric sums of a block of [`BLOCK`] lanes, which the ticks add
+    /// to in place; a narrower block gathers its own from `metrics` and
+    /// scatters them back.
+    sums: Option<&'a mut MetricsLanes<W>>,
     rngs: &'a mut [ScenarioRng],
     metrics: &'a mut [MetricsAccumulator],
     /// Lanes still in their episode.
@@ -302,6 +346,7 @@ impl<const W: usize> Frames<'_, W> {
         let BlockRun {
             scenarios,
             kept,
+            sums,
             rngs,
             metrics,
             alive,
@@ -313,7 +358,15 @@ impl<const W: usize> Frames<'_, W> {
         let shared = self.shared;
         let (dt, phi) = (settings.dt_ctrl, shared.phi);
         let max_error = Lanes::splat(shared.config.max_error);
-        let mut acc = MetricsLanes::<W>::gather(metrics);
+        let mut gathered;
+        // `W` is known where this is compiled: one of the two is left.
+        let acc: &mut MetricsLanes<W> = if W == BLOCK {
+            sums.as_mut()
+                .expect("a block of BLOCK lanes has its sums in lanes")
+        } else {
+            gathered = MetricsLanes::gather(metrics);
+            &mut gathered
+        };
         let mut pending = MetricsLanes::<W>::pending(metrics);
         let mut record = BlockRecord::default();
         // `W` is known where this is compiled: one of the two is left.
@@ -368,7 +421,9 @@ impl<const W: usize> Frames<'_, W> {
             }
             alive = alive & !(non_finite | too_far);
         }
-        acc.scatter(metrics);
+        if W != BLOCK {
+            acc.scatter(metrics);
+        }
         let observation = ObservationLanes::new(
             shared,
             self.gains,

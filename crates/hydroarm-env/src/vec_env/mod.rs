@@ -55,7 +55,7 @@ use crate::recovery::RecoveryRule;
 use crate::schedule::{ControllerRanges, NamedValues, Schedule};
 use crate::tick::{LoopSettings, BLOCK, HALF_BLOCK};
 use batch::{run_split, Batch, Init, Parts, Slots};
-use block::{drop_kept, step_block, KeptLanes, NARROW_MAX};
+use block::{drop_kept, kept_sums, step_block, KeptLanes, NARROW_MAX};
 use reset::{fresh_outputs, reset_one};
 
 /// What every environment of the batch shares.
@@ -391,11 +391,13 @@ impl VecEnv {
     /// The complete state of environment `i`.
     pub fn snapshot(&self, i: usize) -> Result<EnvSnapshot> {
         self.check_index(i)?;
+        let mut parts = self.batch.parts(i);
+        kept_sums(&self.kept, i, &mut parts.metrics);
         Ok(EnvSnapshot {
             magic: SNAPSHOT_MAGIC,
             format: SNAPSHOT_FORMAT,
             config: self.shared.snapshot_config.clone(),
-            parts: self.batch.parts(i),
+            parts,
         })
     }
 
@@ -411,8 +413,8 @@ impl VecEnv {
                 "the state belongs to an environment of another configuration".to_owned(),
             ));
         }
+        drop_kept(&mut self.kept, &mut self.batch.metrics, i);
         self.batch.set_parts(i, snapshot.parts.clone());
-        drop_kept(&mut self.kept, i);
         let a = self.shared.action_dim;
         let kept = &mut self.kept;
         let mut slots = self.batch.slots(out, &self.actions, a, &self.seeds, kept);
@@ -477,8 +479,8 @@ impl VecEnv {
         self.run(out, |shared, slots| {
             for i in 0..slots.len() {
                 if selected[slots.offset + i] {
+                    drop_kept(slots.kept, slots.metrics, i);
                     reset_one(shared, slots, i);
-                    drop_kept(slots.kept, i);
                 }
             }
         })
