@@ -473,15 +473,24 @@ fn blocks_step_each_environment_as_it_steps_alone(n: usize) {
         };
         // What a run shows of environment `i` after each step, and its
         // complete state (the running episode's metric sums among it).
-        type View = (Vec<f32>, f64, bool, bool, bool, Vec<f32>, Vec<u8>);
+        type View = (
+            Vec<f32>,
+            f64,
+            [bool; 3],
+            Vec<f32>,
+            Vec<f64>,
+            hydroarm_plant::State,
+            Vec<u8>,
+        );
         let view = |env: &VecEnv, buf: &Buffers, d: usize, i: usize| -> View {
+            let w = hydroarm_env::RENDER_WIDTH;
             (
                 buf.obs[d * i..d * (i + 1)].to_vec(),
                 buf.rewards[i],
-                buf.terminated[i],
-                buf.truncated[i],
-                buf.has_final[i],
+                [buf.terminated[i], buf.truncated[i], buf.has_final[i]],
                 buf.final_obs[d * i..d * (i + 1)].to_vec(),
+                buf.render_state[w * i..w * (i + 1)].to_vec(),
+                env.state(i),
                 env.snapshot(i).unwrap().to_bytes(),
             )
         };
@@ -538,7 +547,7 @@ fn blocks_step_each_environment_as_it_steps_alone(n: usize) {
         let batch_views = run(&mut batch, &ids, &mut snapshot);
         // Every environment's episode ends at least twice, and some steps
         // end only some of a block's.
-        let ended = |k: usize, i: usize| batch_views[k][i].2 || batch_views[k][i].3;
+        let ended = |k: usize, i: usize| batch_views[k][i].2[0] || batch_views[k][i].2[1];
         let ends = |i| (0..24).filter(|&k| ended(k, i)).count();
         assert!((0..n).all(|i| ends(i) >= 2), "{autoreset:?}");
         let some = |k| (0..n).any(|i| ended(k, i)) && !(0..n).all(|i| ended(k, i));

@@ -14,7 +14,7 @@ use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
 use crate::metrics::{MetricsAccumulator, MetricsLanes};
-use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode, LoopSettings, BLOCK};
+use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode, Lane, LoopSettings, BLOCK};
 
 /// Environments at the end of a batch up to which single lanes are stepped
 /// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
@@ -62,24 +62,27 @@ impl<const W: usize> BlockTotals<W> {
 }
 
 /// What the ticks of a block sample its environments' episodes with, and
-/// the sums they add to: their scenarios in lanes ([`ScenarioLanes`]: the
+/// the state they advance: their scenarios in lanes ([`ScenarioLanes`]: the
 /// block's analysis of the scenarios, the spline pieces and impulse holds in
-/// use, the sine oscillators), their plants' model and their episodes'
-/// metric sums. The first two are functions of the episodes, and the
-/// scenario lanes leave each agent step equal to the scenarios they sample,
-/// so a step from lanes kept since the last gives the bits of one from lanes
-/// built afresh (docs/model.md §6.1).
+/// use, the sine oscillators), their plants' model, their closed loops
+/// ([`Block`]: plant, observer, measurement, tick) and their episodes' metric
+/// sums. The first two are functions of the episodes, and the scenario lanes
+/// leave each agent step equal to the scenarios they sample, so a step from
+/// lanes kept since the last gives the bits of one from lanes built afresh
+/// (docs/model.md §6.1).
 ///
-/// While a block's lanes exist, the sums in its lanes are the episodes'
-/// and those in the environments' [`MetricsAccumulator`]s are stale (their
-/// recovery state is not: it stays there). The sums go back to the
-/// accumulators when an episode ends (its own, before it is finished) and
-/// when the lanes are dropped ([`drop_kept`], [`step_block`]); a snapshot
-/// takes an environment's from the lanes ([`kept_sums`]).
+/// While a block's lanes exist, its closed loops and sums are the
+/// episodes', and the environments' own [`Lane`]s and
+/// [`MetricsAccumulator`] sums are stale (their recovery state is not: it
+/// stays there). They go back to the environments when an episode ends (its
+/// own, before it is finished) and when the lanes are dropped ([`drop_kept`],
+/// [`step_block`]); reading an environment's state takes them from the
+/// lanes ([`kept_lanes`]).
 #[derive(Debug)]
 pub(super) struct EpisodeLanes<const W: usize> {
     scenario: ScenarioLanes<W>,
     model: Model<W>,
+    block: Block<W>,
     sums: MetricsLanes<W>,
 }
 
@@ -89,8 +92,26 @@ impl<const W: usize> EpisodeLanes<W> {
         Self {
             scenario: ScenarioLanes::new(&s.scenarios[range.clone()]),
             model: Model::gather(&s.plants[range.clone()]),
+            block: Block::gather(&s.lanes[range.clone()]),
             sums: MetricsLanes::gather(&s.metrics[range]),
         }
+    }
+
+    /// Lane `l`'s closed loop.
+    pub(super) fn lane(&self, l: usize) -> Lane {
+        self.block.lane(l)
+    }
+
+    /// Writes lane `l`'s closed loop and metric sums into its environment's
+    /// `lane` and `accumulator` (or copies of them).
+    pub(super) fn write_back(
+        &self,
+        l: usize,
+        lane: &mut Lane,
+        accumulator: &mut MetricsAccumulator,
+    ) {
+        *lane = self.lane(l);
+        self.sums.scatter_lane(l, accumulator);
     }
 }
 
@@ -101,21 +122,30 @@ pub(super) type KeptLanes = Option<EpisodeLanes<BLOCK>>;
 
 /// Drops the kept lanes of environment `i`'s block of `kept` (the first
 /// entry for the first [`BLOCK`] environments), if it has any, and writes
-/// their metric sums back into `metrics` (of the same environments as
-/// `kept`): its episode is about to change outside the block's step.
-pub(super) fn drop_kept(kept: &mut [KeptLanes], metrics: &mut [MetricsAccumulator], i: usize) {
+/// their closed loops and metric sums back into `lanes` and `metrics` (of
+/// the same environments as `kept`): its episode is about to change outside
+/// the block's step.
+pub(super) fn drop_kept(
+    kept: &mut [KeptLanes],
+    lanes: &mut [Lane],
+    metrics: &mut [MetricsAccumulator],
+    i: usize,
+) {
     let b = i / BLOCK;
-    if let Some(lanes) = kept.get_mut(b).and_then(Option::take) {
-        lanes.sums.scatter(&mut metrics[b * BLOCK..(b + 1) * BLOCK]);
+    if let Some(kept) = kept.get_mut(b).and_then(Option::take) {
+        for l in 0..BLOCK {
+            let j = b * BLOCK + l;
+            kept.write_back(l, &mut lanes[j], &mut metrics[j]);
+        }
     }
 }
 
-/// Environment `i`'s metric sums into `accumulator` (a copy of its own, of
-/// the same environments as `kept`) if its block's lanes hold them.
-pub(super) fn kept_sums(kept: &[KeptLanes], i: usize, accumulator: &mut MetricsAccumulator) {
-    if let Some(Some(lanes)) = kept.get(i / BLOCK) {
-        lanes.sums.scatter_lane(i % BLOCK, accumulator);
-    }
+/// The kept lanes holding environment `i`'s running episode (of the same
+/// environments as `kept`), and its lane there, if its block has them.
+pub(super) fn kept_lanes(kept: &[KeptLanes], i: usize) -> Option<(&EpisodeLanes<BLOCK>, usize)> {
+    kept.get(i / BLOCK)?
+        .as_ref()
+        .map(|lanes| (lanes, i % BLOCK))
 }
 
 /// One agent step of environments `start .. start + n` (`n ≤ W`) of `s`:
@@ -176,9 +206,11 @@ pub(super) fn step_block<const W: usize>(
     };
     let range = start..start + n;
     // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
-    // of this step alone); a narrower one builds its scenario lanes as it runs.
+    // of this step alone); a narrower one builds its scenario lanes and
+    // gathers its closed loops as it runs.
     let (mut temporary, mut model_alone) = (None, None);
-    let (kept_lanes, model, sums) = if W == BLOCK {
+    let mut narrow = None;
+    let (scenario_lanes, model, block, sums) = if W == BLOCK {
         let slot = match &mut kept {
             Some(kept) => &mut **kept,
             None => &mut temporary,
@@ -187,22 +219,23 @@ pub(super) fn step_block<const W: usize>(
         let EpisodeLanes {
             scenario,
             model,
+            block,
             sums,
         } = lanes;
-        (Some(scenario), &*model, Some(sums))
+        (Some(scenario), &*model, block, Some(sums))
     } else {
         let model = model_alone.insert(Model::gather(&s.plants[range.clone()]));
-        (None, &*model, None)
+        let block = narrow.insert(Block::gather(&s.lanes[range.clone()]));
+        (None, &*model, block, None)
     };
-    let mut block = Block::<W>::gather(&s.lanes[range.clone()]);
     let mut run = BlockRun {
         scenarios: &mut s.scenarios[range.clone()],
-        kept: kept_lanes,
+        kept: scenario_lanes,
         sums,
         rngs: &mut s.rngs[range.clone()],
         metrics: &mut s.metrics[range.clone()],
         alive,
-        block: &mut block,
+        block,
         totals: BlockTotals::default(),
     };
     let observation = Frames {
@@ -213,31 +246,34 @@ pub(super) fn step_block<const W: usize>(
     }
     .run(&mut run);
     let totals = run.totals;
-    // Lanes of this step alone give their sums back now; kept ones, as
+    // Lanes of this step alone give their state back now; kept ones, as
     // episodes end and when they are dropped.
-    if let Some(lanes) = &temporary {
-        lanes.sums.scatter(&mut s.metrics[range]);
+    for l in (0..n).filter(|&l| alive.0[l]) {
+        let i = start + l;
+        if let Some(block) = &narrow {
+            s.lanes[i] = block.lane(l);
+        }
+        if let Some(lanes) = &temporary {
+            lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
+        }
     }
-    let sums = kept
-        .as_deref()
-        .and_then(Option::as_ref)
-        .map(|lanes| &lanes.sums);
+    let resident = kept.as_deref().and_then(Option::as_ref);
     let mut ended = Mask::<W>::splat(false);
     for l in 0..n {
         if alive.0[l] {
             let i = start + l;
-            s.lanes[i] = block.lane(l);
-            finish_step(shared, s, i, &totals.lane(l), &observation, l, sums);
+            finish_step(shared, s, i, &totals.lane(l), &observation, l, resident);
             ended.0[l] = s.out.terminated[i] || s.out.truncated[i];
         }
     }
     // An episode that ended has reset (SAME_STEP) or resets before its
-    // environment steps again; its sums went back as it finished, the
-    // others' go back now.
+    // environment steps again; its state went back as it finished, the
+    // others' goes back now.
     if let Some(kept) = kept.filter(|_| ended.any()) {
         if let Some(lanes) = kept.take() {
             for l in (0..n).filter(|&l| alive.0[l] && !ended.0[l]) {
-                lanes.sums.scatter_lane(l, &mut s.metrics[start + l]);
+                let i = start + l;
+                lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
             }
         }
     }

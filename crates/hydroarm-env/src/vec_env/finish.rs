@@ -2,11 +2,11 @@
 //! truncation, episode metrics and the same-step autoreset.
 
 use super::batch::Slots;
+use super::block::EpisodeLanes;
 use super::observation::{write_observation, ObservationLanes};
 use super::reset::reset_one;
 use super::{Phase, Shared, REWARD_TERMS};
 use crate::config::Autoreset;
-use crate::metrics::MetricsLanes;
 
 /// Why an episode terminated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -36,8 +36,10 @@ pub(super) struct StepTotals {
 
 /// Rewards, flags, observation and episode end of environment `i` after
 /// the ticks of its agent step; lane `l` of `observation` holds its
-/// observation's features at its new state, and lane `l` of `sums`, if
-/// given, its episode's metric sums (which its accumulator then lacks).
+/// observation's features at its new state, and lane `l` of `resident`, if
+/// given, its running episode's closed loop and metric sums (which its own
+/// slots then lack).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn finish_step<const L: usize>(
     shared: &Shared,
     s: &mut Slots<'_>,
@@ -45,7 +47,7 @@ pub(super) fn finish_step<const L: usize>(
     totals: &StepTotals,
     observation: &ObservationLanes<L>,
     l: usize,
-    sums: Option<&MetricsLanes<L>>,
+    resident: Option<&EpisodeLanes<L>>,
 ) {
     let config = &shared.config;
     let dim = s.action_dim;
@@ -101,8 +103,8 @@ pub(super) fn finish_step<const L: usize>(
     s.out.truncated[i] = truncated;
     s.out.diverged[i] = divergence as u8;
     if terminated || truncated {
-        if let Some(sums) = sums {
-            sums.scatter_lane(l, &mut s.metrics[i]);
+        if let Some(lanes) = resident {
+            lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
         }
         s.finished[i] = s.metrics[i].finish();
         s.phase[i] = Phase::Ended;

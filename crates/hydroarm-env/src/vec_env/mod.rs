@@ -55,7 +55,7 @@ use crate::recovery::RecoveryRule;
 use crate::schedule::{ControllerRanges, NamedValues, Schedule};
 use crate::tick::{LoopSettings, BLOCK, HALF_BLOCK};
 use batch::{run_split, Batch, Init, Parts, Slots};
-use block::{drop_kept, kept_sums, step_block, KeptLanes, NARROW_MAX};
+use block::{drop_kept, kept_lanes, step_block, KeptLanes, NARROW_MAX};
 use reset::{fresh_outputs, reset_one};
 
 /// What every environment of the batch shares.
@@ -392,7 +392,9 @@ impl VecEnv {
     pub fn snapshot(&self, i: usize) -> Result<EnvSnapshot> {
         self.check_index(i)?;
         let mut parts = self.batch.parts(i);
-        kept_sums(&self.kept, i, &mut parts.metrics);
+        if let Some((lanes, l)) = kept_lanes(&self.kept, i) {
+            lanes.write_back(l, &mut parts.lanes, &mut parts.metrics);
+        }
         Ok(EnvSnapshot {
             magic: SNAPSHOT_MAGIC,
             format: SNAPSHOT_FORMAT,
@@ -413,7 +415,12 @@ impl VecEnv {
                 "the state belongs to an environment of another configuration".to_owned(),
             ));
         }
-        drop_kept(&mut self.kept, &mut self.batch.metrics, i);
+        drop_kept(
+            &mut self.kept,
+            &mut self.batch.lanes,
+            &mut self.batch.metrics,
+            i,
+        );
         self.batch.set_parts(i, snapshot.parts.clone());
         let a = self.shared.action_dim;
         let kept = &mut self.kept;
@@ -434,7 +441,10 @@ impl VecEnv {
 
     /// The current true state of environment `i`.
     pub fn state(&self, i: usize) -> State {
-        self.batch.lanes[i].state
+        match kept_lanes(&self.kept, i) {
+            Some((lanes, l)) => lanes.lane(l).state,
+            None => self.batch.lanes[i].state,
+        }
     }
 
     /// Resets the environments selected by `mask` (all if `None`). With
@@ -479,7 +489,7 @@ impl VecEnv {
         self.run(out, |shared, slots| {
             for i in 0..slots.len() {
                 if selected[slots.offset + i] {
-                    drop_kept(slots.kept, slots.metrics, i);
+                    drop_kept(slots.kept, slots.lanes, slots.metrics, i);
                     reset_one(shared, slots, i);
                 }
             }

@@ -66,10 +66,13 @@ fn to_f32(x: f64) -> f32 {
 
 /// The observation features of a block's lanes, the first twelve of
 /// [`write_observation`]'s (all but the mean tracking error), and the
-/// reference `θd` for the render state.
+/// render state's time, true state and reference `θd`.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct ObservationLanes<const L: usize> {
     features: [Pair<L>; 12],
+    t: Lanes<L>,
+    theta: Pair<L>,
+    theta_dot: Pair<L>,
     theta_d: Pair<L>,
 }
 
@@ -113,6 +116,9 @@ impl<const L: usize> ObservationLanes<L> {
         }
         Self {
             features,
+            t,
+            theta: state.theta,
+            theta_dot: state.theta_dot,
             theta_d: r[0],
         }
     }
@@ -144,8 +150,6 @@ pub(super) fn write_observation<const L: usize>(
     final_slot: bool,
 ) -> bool {
     let o = &shared.config.observation;
-    let lane = &s.lanes[i];
-    let t = lane.tick as f64 * shared.settings.dt_ctrl;
     let d = shared.obs_dim;
     let buf = if final_slot {
         &mut s.out.final_obs[d * i..d * (i + 1)]
@@ -172,17 +176,17 @@ pub(super) fn write_observation<const L: usize>(
         put(e[1] / o.error_scale);
     }
     let tau = s.last_tau[i];
-    let (st, theta_d) = (&lane.state, [lanes.theta_d[0].0[l], lanes.theta_d[1].0[l]]);
+    let at = |p: &Pair<L>, j: usize| p[j].0[l];
     s.out.render_state[RENDER_WIDTH * i..RENDER_WIDTH * (i + 1)].copy_from_slice(&[
-        st.theta[0],
-        st.theta[1],
-        st.theta_dot[0],
-        st.theta_dot[1],
-        theta_d[0],
-        theta_d[1],
+        at(&lanes.theta, 0),
+        at(&lanes.theta, 1),
+        at(&lanes.theta_dot, 0),
+        at(&lanes.theta_dot, 1),
+        at(&lanes.theta_d, 0),
+        at(&lanes.theta_d, 1),
         tau[0],
         tau[1],
-        t,
+        lanes.t.0[l],
     ]);
     finite
 }
