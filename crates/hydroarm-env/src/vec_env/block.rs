@@ -246,18 +246,18 @@ pub(super) fn step_block<const W: usize>(
     }
     .run(&mut run);
     let totals = run.totals;
-    // Lanes of this step alone give their state back now; kept ones, as
-    // episodes end and when they are dropped.
-    for l in (0..n).filter(|&l| alive.0[l]) {
-        let i = start + l;
-        if let Some(block) = &narrow {
-            s.lanes[i] = block.lane(l);
-        }
-        if let Some(lanes) = &temporary {
-            lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
+    if let Some(block) = &narrow {
+        for l in (0..n).filter(|&l| alive.0[l]) {
+            s.lanes[start + l] = block.lane(l);
         }
     }
-    let resident = kept.as_deref().and_then(Option::as_ref);
+    // A block of `BLOCK` lanes holds its episodes' state in its lanes (kept
+    // or of this step alone): an episode that ends takes its own back as
+    // it finishes.
+    let resident = match &kept {
+        Some(kept) => kept.as_ref(),
+        None => temporary.as_ref(),
+    };
     let mut ended = Mask::<W>::splat(false);
     for l in 0..n {
         if alive.0[l] {
@@ -267,14 +267,17 @@ pub(super) fn step_block<const W: usize>(
         }
     }
     // An episode that ended has reset (SAME_STEP) or resets before its
-    // environment steps again; its state went back as it finished, the
-    // others' goes back now.
-    if let Some(kept) = kept.filter(|_| ended.any()) {
-        if let Some(lanes) = kept.take() {
-            for l in (0..n).filter(|&l| alive.0[l] && !ended.0[l]) {
-                let i = start + l;
-                lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
-            }
+    // environment steps again, so kept lanes are dropped; the other
+    // episodes' state goes back now, as does that of lanes of this step alone.
+    let dropped = match kept {
+        Some(kept) if ended.any() => kept.take(),
+        Some(_) => None,
+        None => temporary,
+    };
+    if let Some(lanes) = dropped {
+        for l in (0..n).filter(|&l| alive.0[l] && !ended.0[l]) {
+            let i = start + l;
+            lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
         }
     }
 }
