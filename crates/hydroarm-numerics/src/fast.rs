@@ -66,31 +66,60 @@ pub fn horner<const L: usize, const N: usize>(z: Lanes<L>, c: &[f64; N]) -> Lane
     term(&terms, 0)
 }
 
-/// Taylor coefficients of `sin r / r` in `z = r²`, to `r^17`.
-pub const SIN_TAYLOR: [f64; 9] = [
+/// Taylor coefficients of `sin r / r` in `z = r²`, to `r^11`: the short
+/// polynomials of small angles (the RK4 stage increments), where they
+/// truncate below 1e-17 for `|r| ≤ 1/8`.
+pub const SIN_TAYLOR: [f64; 6] = [
     1.0,
     -1.0 / 6.0,
     1.0 / 120.0,
     -1.0 / 5040.0,
     1.0 / 362_880.0,
     -1.0 / 39_916_800.0,
-    1.0 / 6_227_020_800.0,
-    -1.0 / 1_307_674_368_000.0,
-    1.0 / 355_687_428_096_000.0,
 ];
 
-/// Taylor coefficients of `cos r` in `z = r²`, to `r^18`.
-pub const COS_TAYLOR: [f64; 10] = [
+/// Taylor coefficients of `cos r` in `z = r²`, to `r^10`; see [`SIN_TAYLOR`].
+pub const COS_TAYLOR: [f64; 6] = [
     1.0,
     -1.0 / 2.0,
     1.0 / 24.0,
     -1.0 / 720.0,
     1.0 / 40_320.0,
     -1.0 / 3_628_800.0,
-    1.0 / 479_001_600.0,
-    -1.0 / 87_178_291_200.0,
-    1.0 / 20_922_789_888_000.0,
-    -1.0 / 6_402_373_705_728_000.0,
+];
+
+// The minimax coefficients of `sin`, `cos` and `ln` below are fdlibm's
+// (`k_sin.c` S1–S6, `k_cos.c` C1–C6, `e_log.c` Lg1–Lg7, the last halved):
+// Copyright (C) 1993 by Sun Microsystems, Inc. All rights reserved.
+// Developed at SunPro, a Sun Microsystems, Inc. business. Permission to use,
+// copy, modify, and distribute this software is freely granted, provided
+// that this notice is preserved.
+
+/// Minimax coefficients of `sin r / r` in `z = r²` on `|r| ≤ π/4`, within
+/// 4e-18 relative (1 and fdlibm's S1–S6).
+#[allow(clippy::excessive_precision)] // fdlibm's literals as it writes them
+const SIN_MINIMAX: [f64; 7] = [
+    1.0,
+    -1.666_666_666_666_663_243_48e-1,
+    8.333_333_333_322_489_461_24e-3,
+    -1.984_126_982_985_794_931_34e-4,
+    2.755_731_370_707_006_767_89e-6,
+    -2.505_076_025_340_686_341_95e-8,
+    1.589_690_995_211_550_102_21e-10,
+];
+
+/// Minimax coefficients of `cos r` in `z = r²` on `|r| ≤ π/4`, within 1e-18
+/// (1, −1/2 and fdlibm's C1–C6).
+#[allow(clippy::excessive_precision)] // fdlibm's literals as it writes them
+const COS_MINIMAX: [f64; 8] = [
+    1.0,
+    -0.5,
+    4.166_666_666_666_660_190_37e-2,
+    -1.388_888_888_887_410_957_49e-3,
+    2.480_158_728_947_672_941_78e-5,
+    -2.755_731_435_139_066_330_35e-7,
+    2.087_572_321_298_174_827_90e-9,
+    -1.135_964_755_778_819_482_65e-11,
 ];
 
 /// `(sin x, cos x)` for `|x| < 1e5` (beyond, the reduction loses accuracy).
@@ -98,10 +127,11 @@ pub const COS_TAYLOR: [f64; 10] = [
 pub fn sin_cos<const L: usize>(x: Lanes<L>) -> (Lanes<L>, Lanes<L>) {
     let shifted = x * FRAC_2_PI + ROUND_SHIFT;
     let k = shifted - ROUND_SHIFT;
-    // r = x − k π/2 ∈ [−π/4, π/4]; Taylor there truncates below 1e-19.
+    // r = x − k π/2 ∈ [−π/4, π/4], where the minimax polynomials are
+    // within 4e-18 (sin, relative) and 1e-18 (cos).
     let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
     let z = r * r;
-    let (s, c) = (r * horner(z, &SIN_TAYLOR), horner(z, &COS_TAYLOR));
+    let (s, c) = (r * horner(z, &SIN_MINIMAX), horner(z, &COS_MINIMAX));
     // The quadrant k mod 4 is in the low bits of `shifted`.
     let q = shifted.to_bits();
     let swap = (q & Bits::splat(1)).nonzero();
@@ -120,22 +150,22 @@ const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
 const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 
-/// Taylor coefficients of `e^r`, `1/k!` to `k = 13`.
-const EXP_TAYLOR: [f64; 14] = [
+/// Coefficients of `e^r` on `|r| ≤ ln2/2`, within 1.6e-17 relative: 1, 1 and
+/// the Chebyshev approximation of `(e^r − 1 − r)/r²` to degree 9, rounded
+/// (`crates/hydroarm-numerics/coefficients.py` computes and checks them).
+const EXP_CHEBYSHEV: [f64; 12] = [
     1.0,
     1.0,
-    1.0 / 2.0,
-    1.0 / 6.0,
-    1.0 / 24.0,
-    1.0 / 120.0,
-    1.0 / 720.0,
-    1.0 / 5040.0,
-    1.0 / 40_320.0,
-    1.0 / 362_880.0,
-    1.0 / 3_628_800.0,
-    1.0 / 39_916_800.0,
-    1.0 / 479_001_600.0,
-    1.0 / 6_227_020_800.0,
+    0.500_000_000_000_000_1,
+    0.166_666_666_666_666_69,
+    0.041_666_666_666_624_164,
+    0.008_333_333_333_330_065,
+    0.001_388_888_891_719_671_9,
+    0.000_198_412_698_630_405_45,
+    2.480_152_132_236_869_2e-5,
+    2.755_726_848_031_002_4e-6,
+    2.762_007_587_998_336_7e-7,
+    2.510_037_583_256_123_4e-8,
 ];
 
 /// `e^x`; arguments are clamped to `[−708, 709]` (the normal range).
@@ -145,8 +175,8 @@ pub fn exp<const L: usize>(x: Lanes<L>) -> Lanes<L> {
     let shifted = x * LOG2_E + ROUND_SHIFT;
     let k = shifted - ROUND_SHIFT;
     let r = (x - k * LN2_HI) - k * LN2_LO;
-    // e^r for |r| ≤ ln2/2 by Taylor to degree 13 (truncation below 4e-18).
-    let p = horner(r, &EXP_TAYLOR);
+    // e^r for |r| ≤ ln2/2 by a polynomial of degree 11.
+    let p = horner(r, &EXP_CHEBYSHEV);
     // 2^k: the low bits of `shifted` hold k; move k + 1023 into the exponent field.
     let scale = shifted
         .to_bits()
@@ -155,19 +185,18 @@ pub fn exp<const L: usize>(x: Lanes<L>) -> Lanes<L> {
     p * scale
 }
 
-/// `atanh(s) / s` in `z = s²`: `1/(2k + 1)` to `k = 10`.
-const ATANH_SERIES: [f64; 11] = [
+/// Minimax coefficients of `atanh(s) / s` in `z = s²` on `|s| ≤ 0.1716`,
+/// within 1.3e-18: 1 and halves of fdlibm's Lg1–Lg7.
+#[allow(clippy::excessive_precision)] // fdlibm's literals as it writes them
+const ATANH_MINIMAX: [f64; 8] = [
     1.0,
-    1.0 / 3.0,
-    1.0 / 5.0,
-    1.0 / 7.0,
-    1.0 / 9.0,
-    1.0 / 11.0,
-    1.0 / 13.0,
-    1.0 / 15.0,
-    1.0 / 17.0,
-    1.0 / 19.0,
-    1.0 / 21.0,
+    6.666_666_666_666_735_130e-1 / 2.0,
+    3.999_999_999_940_941_908e-1 / 2.0,
+    2.857_142_874_366_239_149e-1 / 2.0,
+    2.222_219_843_214_978_396e-1 / 2.0,
+    1.818_357_216_161_805_012e-1 / 2.0,
+    1.531_383_769_920_937_332e-1 / 2.0,
+    1.479_819_860_511_658_591e-1 / 2.0,
 ];
 
 /// `ln x` for positive normal `x`.
@@ -186,10 +215,10 @@ pub fn ln<const L: usize>(x: Lanes<L>) -> Lanes<L> {
         - 4_503_599_627_370_496.0)
         - 1023.0
         + fold.select(Lanes::splat(1.0), Lanes::splat(0.0));
-    // ln m = 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.1716: series to s^21.
+    // ln m = 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.1716.
     let s = (m - 1.0) / (m + 1.0);
     let z = s * s;
-    let series = horner(z, &ATANH_SERIES);
+    let series = horner(z, &ATANH_MINIMAX);
     e * LN2_HI + (2.0 * s * series + e * LN2_LO)
 }
 

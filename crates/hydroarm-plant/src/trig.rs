@@ -47,10 +47,8 @@ fn cos_sin_increment<const L: usize>(delta: Lanes<L>) -> (Lanes<L>, Lanes<L>) {
     if tiny.all() {
         return (cos_tiny, sin_tiny);
     }
-    let small_sin: [f64; 6] = std::array::from_fn(|k| SIN_TAYLOR[k]);
-    let small_cos: [f64; 6] = std::array::from_fn(|k| COS_TAYLOR[k]);
-    let mut sin = tiny.select(sin_tiny, delta * fast::horner(x2, &small_sin));
-    let mut cos = tiny.select(cos_tiny, fast::horner(x2, &small_cos));
+    let mut sin = tiny.select(sin_tiny, delta * fast::horner(x2, &SIN_TAYLOR));
+    let mut cos = tiny.select(cos_tiny, fast::horner(x2, &COS_TAYLOR));
     let small = magnitude.le(Lanes::splat(SMALL_ANGLE));
     if !small.all() {
         let (s, c) = fast::sin_cos(delta);
