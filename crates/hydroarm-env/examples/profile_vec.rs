@@ -5,7 +5,8 @@
 //! `'{"kind": "constant", "speed": [0, 1]}'` (docs/model.md §4.3).
 //! `HYDROARM_INSTRUCTION_SET=baseline|avx2|avx512` runs that instruction set
 //! instead of the fastest one (`auto`); `HYDROARM_FRAME_SKIP=k` holds each
-//! action for `k` ticks instead of the configuration's (100 by default).
+//! action for `k` ticks instead of the configuration's (100 by default);
+//! `HYDROARM_THREADS=t` steps the batch on `t` threads instead of one.
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
 
@@ -31,13 +32,18 @@ fn main() {
         |_| Default::default(),
         |s| serde_json::from_value(serde_json::Value::String(s)).expect("instruction set"),
     );
+    // One thread unless asked, as at every earlier commit, so that its
+    // ns/tick compare.
+    let num_threads = std::env::var("HYDROARM_THREADS").map_or(1, |s| {
+        s.parse()
+            .expect("HYDROARM_THREADS: threads stepping the batch")
+    });
     let frame_skip = std::env::var("HYDROARM_FRAME_SKIP").map_or(config.frame_skip, |s| {
         s.parse()
             .expect("HYDROARM_FRAME_SKIP: ticks per agent step")
     });
-    // One thread, as at every earlier commit, so that its ns/tick compare.
     let config = EnvConfig {
-        num_threads: 1,
+        num_threads,
         frame_skip,
         current,
         instruction_set,
