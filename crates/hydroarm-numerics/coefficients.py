@@ -2,7 +2,7 @@
 checks the approximation error of every set at 50 digits.
 
 Run with ``python crates/hydroarm-numerics/coefficients.py`` (needs ``mpmath``,
-which SymPy and the test extras bring). It prints the ``exp`` coefficients
+which the test extras bring through torch and SymPy). It prints the ``exp`` coefficients
 as ``fast.rs`` writes them, then the largest error of each polynomial, with
 its coefficients rounded to ``f64``, on the interval where the kernel
 evaluates it.
@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import mpmath as mp
 
-mp.mp.dps = 50
+DIGITS = 50
 
 # fdlibm's minimax coefficients (k_sin.c, k_cos.c, e_log.c).
 SIN = [
@@ -47,9 +47,14 @@ LG = [
 ]
 ATANH = [1.0] + [c / 2 for c in LG]
 
-HALF_LN2 = mp.log(2) / 2
-# |s| of ln's reduction: s = (m - 1)/(m + 1) for m in [sqrt(1/2), sqrt(2)].
-S_MAX = (mp.sqrt(2) - 1) / (mp.sqrt(2) + 1)
+
+def half_ln2() -> mp.mpf:
+    return mp.log(2) / 2
+
+
+def s_max() -> mp.mpf:
+    """|s| of ln's reduction: s = (m - 1)/(m + 1) for m in [sqrt(1/2), sqrt(2)]."""
+    return (mp.sqrt(2) - 1) / (mp.sqrt(2) + 1)
 
 
 def exp_coefficients() -> list[float]:
@@ -58,8 +63,9 @@ def exp_coefficients() -> list[float]:
     def tail(r: mp.mpf) -> mp.mpf:
         return mp.mpf(1) / 2 if r == 0 else (mp.exp(r) - 1 - r) / r**2
 
-    poly = mp.chebyfit(tail, [-HALF_LN2, HALF_LN2], 10)
-    return [1.0, 1.0] + [float(c) for c in reversed(poly)]
+    with mp.workdps(DIGITS):
+        poly = mp.chebyfit(tail, [-half_ln2(), half_ln2()], 10)
+        return [1.0, 1.0] + [float(c) for c in reversed(poly)]
 
 
 def value(c: list[float], z: mp.mpf) -> mp.mpf:
@@ -71,6 +77,11 @@ def worst(error: Callable[[mp.mpf], mp.mpf], lo: mp.mpf, hi: mp.mpf, n: int = 40
 
 
 def main() -> None:
+    with mp.workdps(DIGITS):
+        check()
+
+
+def check() -> None:
     exp = exp_coefficients()
     print("exp:", ", ".join(repr(c) for c in exp))
     quarter_pi = mp.pi / 4
@@ -78,8 +89,8 @@ def main() -> None:
         lambda r: (r * value(SIN, r * r) - mp.sin(r)) / mp.sin(r), quarter_pi / 4000, quarter_pi
     )
     cos_err = worst(lambda r: value(COS, r * r) - mp.cos(r), 0, quarter_pi)
-    exp_err = worst(lambda r: (value(exp, r) - mp.exp(r)) / mp.exp(r), -HALF_LN2, HALF_LN2)
-    atanh_err = worst(lambda s: value(ATANH, s * s) - mp.atanh(s) / s, S_MAX / 4000, S_MAX)
+    exp_err = worst(lambda r: (value(exp, r) - mp.exp(r)) / mp.exp(r), -half_ln2(), half_ln2())
+    atanh_err = worst(lambda s: value(ATANH, s * s) - mp.atanh(s) / s, s_max() / 4000, s_max())
     for name, err, bound in [
         ("sin r / r, |r| <= pi/4 (relative)", sin_err, 4e-18),
         ("cos r, |r| <= pi/4", cos_err, 1e-18),
