@@ -20,7 +20,7 @@ from hydroarm.bench import ENDLESS, TARGETS, BenchCell, BenchResult, grid, targe
 from hydroarm.cli import main, paper_disturbance, simulate_open_loop
 from hydroarm.envs import native_batch
 from hydroarm.plots import FIGURE_FILES
-from hydroarm.report import PAPER_TABLE4, _finite
+from hydroarm.report import PAPER_TABLE4, _finite, largest_metric_difference
 
 
 def test_simulate_prints_final_state_peak_rates_and_time(
@@ -142,6 +142,46 @@ def test_evaluate_traces_equal_evaluates(
             assert sorted(saved.files) == sorted(expected)
             for key, value in expected.items():
                 np.testing.assert_array_equal(saved[key], value, err_msg=f"{name} {key}")
+
+
+def test_largest_metric_difference_finds_the_metric_that_moved(
+    evaluate_run: tuple[str, dict[str, Any]],
+) -> None:
+    _, data = evaluate_run
+    assert largest_metric_difference(data, data) == (0.0, None)
+    moved = json.loads(json.dumps(data))
+    metrics = moved["configs"]["fteso-smc"]["metrics"]["t0=2"]
+    metrics["tracking_rms"][1] *= 1.0 + 3e-7
+    metrics["tracking_max"][0] *= 1.0 - 1e-9
+    moved["configs"]["fteso-smc"]["elapsed"] *= 2.0  # a wall time: not a metric
+    worst, where = largest_metric_difference(data, moved)
+    assert worst == pytest.approx(3e-7, rel=1e-6)
+    assert where == "fteso-smc/t0=2/tracking_rms[1]"
+    # A metric the other lacks, or a configuration only one holds.
+    del moved["configs"]["eso-gftsmc"]["metrics"]["t0=0"]["tracking_max"]
+    assert largest_metric_difference(data, moved) == (
+        math.inf,
+        "eso-gftsmc/t0=0/tracking_max[0]",
+    )
+    del moved["configs"]["eso-gftsmc"]
+    assert largest_metric_difference(data, moved)[1] == "fteso-smc/t0=2/tracking_rms[1]"
+
+
+def test_evaluate_compare_prints_the_difference_from_an_earlier_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    earlier = tmp_path / "earlier.json"
+    short = ["evaluate", "--configs", "fteso-gftsmc", "--duration", "0.3"]
+    assert main([*short, "--json", str(earlier)]) == 0
+    assert main([*short, "--compare", str(earlier)]) == 0
+    assert f"largest relative difference of the metrics from {earlier}: 0\n" in (
+        capsys.readouterr().out
+    )
+    data = json.loads(earlier.read_text(encoding="utf-8"))
+    data["configs"]["fteso-gftsmc"]["metrics"]["t0=0"]["peak_torque"][0] *= 1.5
+    earlier.write_text(json.dumps(data), encoding="utf-8")
+    assert main([*short, "--compare", str(earlier)]) == 0
+    assert f"from {earlier}: 0.333 (fteso-gftsmc/t0=0/peak_torque[0])" in (capsys.readouterr().out)
 
 
 def test_evaluate_plots_writes_the_figures(

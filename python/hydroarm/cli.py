@@ -152,6 +152,15 @@ def _add_evaluate(subparsers: _Subparsers) -> None:
         "--json", type=Path, metavar="FILE", help="write every metric (t0 = 0 and t0-steady)"
     )
     parser.add_argument(
+        "--compare",
+        type=Path,
+        metavar="FILE",
+        help=(
+            "print the largest relative difference of the metrics from those of FILE, "
+            "an earlier --json output (of another build, say)"
+        ),
+    )
+    parser.add_argument(
         "--traces",
         type=Path,
         metavar="DIR",
@@ -180,6 +189,16 @@ def _run_evaluate(args: argparse.Namespace) -> int:
         extra=extra,
     )
     print(format_reproduction(rep))
+    if args.compare is not None:
+        from hydroarm.report import largest_metric_difference
+
+        earlier = json.loads(args.compare.read_text(encoding="utf-8"))
+        worst, where = largest_metric_difference(earlier, reproduction_to_json(rep))
+        print()
+        print(
+            f"largest relative difference of the metrics from {args.compare}: {worst:.3g}"
+            + (f" ({where})" if where is not None else "")
+        )
     written: list[Path] = []
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

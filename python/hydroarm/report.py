@@ -4,7 +4,8 @@ the paper's Table 4.
 :func:`run_reproduction` runs the configurations and :func:`build_reproduction`
 turns their results into a :class:`Reproduction` (plain data); :func:`format_reproduction`
 prints it as fixed-width text (the ``hydroarm evaluate`` table, also what the
-README quotes) and :func:`reproduction_to_json` gives every metric as JSON-ready data.
+README quotes) and :func:`reproduction_to_json` gives every metric as JSON-ready data;
+:func:`largest_metric_difference` compares two such outputs (two builds of the kernel, say).
 
 >>> from hydroarm.report import run_reproduction, format_reproduction
 >>> rep, results = run_reproduction(["fteso-gftsmc"], duration=0.5)
@@ -39,6 +40,7 @@ __all__ = [
     "format_table",
     "format_reproduction",
     "improvement_percent",
+    "largest_metric_difference",
     "paper_initial_torque",
     "reproduction_to_json",
     "run_reproduction",
@@ -582,3 +584,45 @@ def reproduction_to_json(rep: Reproduction) -> dict[str, Any]:
         }
     )
     return out
+
+
+def _numbers(value: Any, path: str) -> dict[str, float]:
+    """Every number under ``value``, by its path (``a/b[0]``)."""
+    if isinstance(value, Mapping):
+        out: dict[str, float] = {}
+        for key, item in value.items():
+            out.update(_numbers(item, f"{path}/{key}" if path else str(key)))
+        return out
+    if isinstance(value, list):
+        out = {}
+        for k, item in enumerate(value):
+            out.update(_numbers(item, f"{path}[{k}]"))
+        return out
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return {path: float(value)}
+    return {}
+
+
+def largest_metric_difference(
+    old: Mapping[str, Any], new: Mapping[str, Any]
+) -> tuple[float, str | None]:
+    """The largest relative difference ``|new - old| / |old|`` between the
+    metrics of two :func:`reproduction_to_json` outputs, and the metric's path
+    (``None`` if all agree exactly); over the configurations both hold, wall
+    times left out. A metric one of them lacks, or that is 0 in ``old`` only,
+    counts as infinitely different."""
+    shared = [name for name in old["configs"] if name in new["configs"]]
+    a = _numbers({name: old["configs"][name]["metrics"] for name in shared}, "")
+    b = _numbers({name: new["configs"][name]["metrics"] for name in shared}, "")
+    worst, where = 0.0, None
+    for path in sorted(a.keys() | b.keys()):
+        x, y = a.get(path), b.get(path)
+        if x == y:
+            continue
+        if x is None or y is None or x == 0.0:
+            difference = math.inf
+        else:
+            difference = abs(y - x) / abs(x)
+        if difference > worst:
+            worst, where = difference, path
+    return worst, where
