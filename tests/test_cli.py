@@ -182,6 +182,17 @@ def test_evaluate_compare_prints_the_difference_from_an_earlier_run(
     earlier.write_text(json.dumps(data), encoding="utf-8")
     assert main([*short, "--compare", str(earlier)]) == 0
     assert f"from {earlier}: 0.333 (fteso-gftsmc/t0=0/peak_torque[0])" in (capsys.readouterr().out)
+    # A file that is missing, or not an evaluate output, is refused before the run.
+    missing = tmp_path / "missing.json"
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"configs": {"fteso-gftsmc": {"elapsed": 1.0}}}), encoding="utf-8")
+    for path, reason in [(missing, "cannot read"), (other, "is not a `hydroarm evaluate --json`")]:
+        with pytest.raises(SystemExit) as exit_:
+            main([*short, "--compare", str(path)])
+        assert exit_.value.code == 2
+        out, err = capsys.readouterr()
+        assert "argument --compare" in err and str(path) in err and reason in err, err
+        assert "largest relative difference" not in out and "FTESO" not in out.upper(), out
 
 
 def test_evaluate_plots_writes_the_figures(

@@ -70,6 +70,25 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
+def _evaluate_json(text: str) -> tuple[Path, dict[str, Any]]:
+    """An earlier ``hydroarm evaluate --json`` output, read and checked when
+    the arguments are parsed, so that a bad file is refused before the run."""
+    path = Path(text)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise argparse.ArgumentTypeError(f"cannot read {path}: {err}") from err
+    configs = data.get("configs") if isinstance(data, dict) else None
+    if not isinstance(configs, dict) or not all(
+        isinstance(c, dict) and isinstance(c.get("metrics"), dict) for c in configs.values()
+    ):
+        raise argparse.ArgumentTypeError(
+            f"{path} is not a `hydroarm evaluate --json` output "
+            "(a 'configs' mapping of configurations with their 'metrics')"
+        )
+    return path, data
+
+
 def _vector(values: NDArray[np.float64]) -> str:
     return "[" + ", ".join(f"{v:+.6f}" for v in values) + "]"
 
@@ -153,7 +172,7 @@ def _add_evaluate(subparsers: _Subparsers) -> None:
     )
     parser.add_argument(
         "--compare",
-        type=Path,
+        type=_evaluate_json,
         metavar="FILE",
         help=(
             "print the largest relative difference of the metrics from those of FILE, "
@@ -173,7 +192,12 @@ def _add_evaluate(subparsers: _Subparsers) -> None:
 
 
 def _run_evaluate(args: argparse.Namespace) -> int:
-    from hydroarm.report import format_reproduction, reproduction_to_json, run_reproduction
+    from hydroarm.report import (
+        format_reproduction,
+        largest_metric_difference,
+        reproduction_to_json,
+        run_reproduction,
+    )
 
     configs = list(dict.fromkeys(args.configs))
     extra: tuple[str, ...] = ()
@@ -190,13 +214,11 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     )
     print(format_reproduction(rep))
     if args.compare is not None:
-        from hydroarm.report import largest_metric_difference
-
-        earlier = json.loads(args.compare.read_text(encoding="utf-8"))
+        earlier_path, earlier = args.compare
         worst, where = largest_metric_difference(earlier, reproduction_to_json(rep))
         print()
         print(
-            f"largest relative difference of the metrics from {args.compare}: {worst:.3g}"
+            f"largest relative difference of the metrics from {earlier_path}: {worst:.3g}"
             + (f" ({where})" if where is not None else "")
         )
     written: list[Path] = []
