@@ -178,6 +178,7 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
             Mask::splat(true),
             &mut block,
             &mut record,
+            None,
         );
         black_box(&record);
     }

@@ -431,6 +431,7 @@ impl Run<'_> {
                 Mask::splat(true),
                 self.block,
                 &mut record,
+                None,
             );
             self.traces.push(&record.lane(0));
             if !record.finite.0[0] {

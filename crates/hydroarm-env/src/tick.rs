@@ -280,6 +280,20 @@ pub struct TickRecord {
     pub onsets: u32,
 }
 
+/// A block's reference `[θd, θ̇d, θ̈d]` and its baseline's command at its
+/// next tick, computed ahead of that tick (for an observation) from the
+/// block's state, scenario lanes and controller parameters as the tick
+/// finds them; the tick given them uses them instead of sampling and
+/// commanding again (the same bits). They are valid only while none of
+/// those changes.
+#[derive(Debug, Clone, Copy)]
+pub struct Ahead<const L: usize> {
+    /// `[θd, θ̇d, θ̈d]` at the tick's time.
+    pub reference: [Pair<L>; 3],
+    /// [`Baseline::command_lanes`] at the tick.
+    pub command: CommandLanes<L>,
+}
+
 /// What a block's tick saw, lane by lane (see [`TickRecord`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BlockRecord<const L: usize> {
@@ -411,12 +425,16 @@ fn control<const L: usize>(
     alive: Mask<L>,
     block: &Block<L>,
     record: &mut BlockRecord<L>,
+    ahead: Option<&Ahead<L>>,
 ) -> CommandLanes<L> {
     let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
     let after = Lanes::from_fn(|l| previous_tick_time(block.tick[l], settings));
-    lanes
-        .reference
-        .sample(scenarios, t, alive, &mut record.reference);
+    match ahead {
+        Some(ahead) => record.reference = ahead.reference,
+        None => lanes
+            .reference
+            .sample(scenarios, t, alive, &mut record.reference),
+    }
     lanes.disturbance.sample(
         scenarios,
         t,
@@ -432,7 +450,10 @@ fn control<const L: usize>(
             }
         }
     }
-    let command = baseline.command_lanes(gains, &block.xhat, &block.y, &record.reference);
+    let command = match ahead {
+        Some(ahead) => ahead.command,
+        None => baseline.command_lanes(gains, &block.xhat, &block.y, &record.reference),
+    };
     let tau_w = match drive.mode {
         DriveMode::Baseline => command.tau_w,
         DriveMode::Residual => [
@@ -466,7 +487,9 @@ fn previous_tick_time(tick: u64, settings: &LoopSettings) -> f64 {
 /// controller's parameters) belong to lane `l`; lanes past their end must
 /// not be alive. Lanes not alive are left as they are. `lanes` holds the
 /// references and disturbances of `scenarios` in lanes across the ticks of
-/// a run (`ScenarioLanes::new(scenarios)` before the first).
+/// a run (`ScenarioLanes::new(scenarios)` before the first). `ahead`, if
+/// given, holds the tick's reference and baseline command, computed before
+/// it from the same state, lanes and `gains`.
 ///
 /// What the tick saw is written into `record`, which the ticks of a run
 /// share (so that it is neither zeroed nor copied each tick); its lanes not
@@ -489,9 +512,10 @@ pub fn tick<const L: usize>(
     alive: Mask<L>,
     block: &mut Block<L>,
     record: &mut BlockRecord<L>,
+    ahead: Option<&Ahead<L>>,
 ) {
     let command = control(
-        settings, baseline, gains, scenarios, lanes, drive, alive, block, record,
+        settings, baseline, gains, scenarios, lanes, drive, alive, block, record, ahead,
     );
     let tau = record.tau;
     let xhat = baseline.observe_lanes(gains, &block.xhat, &command, &tau, settings.dt_ctrl);
@@ -584,6 +608,7 @@ pub fn final_record(
         Mask::splat(true),
         block,
         &mut record,
+        None,
     );
     let x3 = if settings.current {
         model.lumped_disturbance_in(&record.state, &record.d, &record.flow)

@@ -2,7 +2,7 @@
 //! in vector registers, compiled once per instruction set and dispatched at
 //! run time.
 
-use hydroarm_control::GainLanes;
+use hydroarm_control::{GainLanes, Gains};
 use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::Model;
 use hydroarm_scenario::{Scenario, ScenarioLanes, ScenarioRng};
@@ -14,7 +14,7 @@ use super::reset::reset_one;
 use super::{Phase, Shared};
 use crate::config::{Control, InstructionSet};
 use crate::metrics::{MetricsAccumulator, MetricsLanes};
-use crate::tick::{tick, Block, BlockRecord, Drive, DriveMode, Lane, LoopSettings, BLOCK};
+use crate::tick::{tick, Ahead, Block, BlockRecord, Drive, DriveMode, Lane, LoopSettings, BLOCK};
 
 /// Environments at the end of a batch up to which single lanes are stepped
 /// instead of a padded block (a block of 8 costs about as much as 3 single lanes).
@@ -64,12 +64,13 @@ impl<const W: usize> BlockTotals<W> {
 /// What the ticks of a block sample its environments' episodes with, and
 /// the state they advance: their scenarios in lanes ([`ScenarioLanes`]: the
 /// block's analysis of the scenarios, the spline pieces and impulse holds in
-/// use, the sine oscillators), their plants' model, their closed loops
-/// ([`Block`]: plant, observer, measurement, tick) and their episodes' metric
-/// sums. The first two are functions of the episodes, and the scenario lanes
-/// leave each agent step equal to the scenarios they sample, so a step from
-/// lanes kept since the last gives the bits of one from lanes built afresh
-/// (docs/model.md §6.1).
+/// use, the sine oscillators), their plants' model, their controller
+/// parameters, their closed loops ([`Block`]: plant, observer, measurement,
+/// tick) and their episodes' metric sums. The first three are functions of
+/// the episodes (the parameters of a gain-scheduling mode are set again at
+/// each step from its action), and the scenario lanes leave each agent step
+/// equal to the scenarios they sample, so a step from lanes kept since the
+/// last gives the bits of one from lanes built afresh (docs/model.md §6.1).
 ///
 /// While a block's lanes exist, its closed loops and sums are the
 /// episodes', and the environments' own [`Lane`]s and
@@ -82,18 +83,26 @@ impl<const W: usize> BlockTotals<W> {
 pub(super) struct EpisodeLanes<const W: usize> {
     scenario: ScenarioLanes<W>,
     model: Model<W>,
+    gains: GainLanes<W>,
     block: Block<W>,
     sums: MetricsLanes<W>,
+    /// The next tick's reference and baseline command, computed for the
+    /// last step's observation of every lane; none after a step in which a
+    /// lane only reset, and none in a gain-scheduling mode, where each
+    /// step's action sets the parameters again.
+    ahead: Option<Ahead<W>>,
 }
 
 impl<const W: usize> EpisodeLanes<W> {
     /// Those of environments `range` of `s`.
-    fn new(s: &Slots<'_>, range: std::ops::Range<usize>) -> Self {
+    fn new(shared: &Shared, s: &Slots<'_>, range: std::ops::Range<usize>) -> Self {
         Self {
             scenario: ScenarioLanes::new(&s.scenarios[range.clone()]),
             model: Model::gather(&s.plants[range.clone()]),
+            gains: gain_lanes(shared, &s.active[range.clone()]),
             block: Block::gather(&s.lanes[range.clone()]),
             sums: MetricsLanes::gather(&s.metrics[range]),
+            ahead: None,
         }
     }
 
@@ -113,6 +122,16 @@ impl<const W: usize> EpisodeLanes<W> {
         *lane = self.lane(l);
         self.sums.scatter_lane(l, accumulator);
     }
+}
+
+/// The parameters in use `active` of a block's environments in its first
+/// lanes, and the configuration's in the padding lanes.
+fn gain_lanes<const W: usize>(shared: &Shared, active: &[Gains]) -> GainLanes<W> {
+    let mut gains = GainLanes::<W>::splat(shared.baseline.gains());
+    for (l, active) in active.iter().enumerate() {
+        gains.set(l, active);
+    }
+    gains
 }
 
 /// The [`EpisodeLanes`] of a full block, kept from one agent step to the
@@ -168,10 +187,9 @@ pub(super) fn step_block<const W: usize>(
     };
     let (has_torque, dim) = (config.control.has_torque(), shared.action_dim);
     let knobs = 2 * usize::from(has_torque);
+    let scheduled = !shared.schedule.is_empty();
     let mut alive = Mask::<W>::splat(false);
     let mut torque = [Lanes::<W>::splat(0.0); 2];
-    // Padding lanes run the configuration's parameters.
-    let mut gains = GainLanes::<W>::splat(shared.baseline.gains());
     for l in 0..n {
         let i = start + l;
         s.out.has_final[i] = false;
@@ -187,10 +205,9 @@ pub(super) fn step_block<const W: usize>(
                 torque[j].0[l] = a[j] * scale;
             }
         }
-        if !shared.schedule.is_empty() {
+        if scheduled {
             s.active[i] = shared.schedule.apply(&s.gains[i], &a[knobs..]);
         }
-        gains.set(l, &s.active[i]);
         alive.0[l] = true;
     }
     if !alive.any() {
@@ -206,32 +223,43 @@ pub(super) fn step_block<const W: usize>(
     };
     let range = start..start + n;
     // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
-    // of this step alone); a narrower one builds its scenario lanes and
-    // gathers its closed loops as it runs.
-    let (mut temporary, mut model_alone) = (None, None);
-    let mut narrow = None;
-    let (scenario_lanes, model, block, sums) = if W == BLOCK {
+    // of this step alone); a narrower one builds its lanes for this step.
+    let (mut temporary, mut model_alone, mut gains_alone) = (None, None, None);
+    let (mut narrow, mut scenario_alone) = (None, None);
+    let (scenario, model, gains, block, sums, ahead) = if W == BLOCK {
+        let keeps = kept.is_some();
         let slot = match &mut kept {
             Some(kept) => &mut **kept,
             None => &mut temporary,
         };
-        let lanes = slot.get_or_insert_with(|| EpisodeLanes::new(s, range.clone()));
+        let lanes = slot.get_or_insert_with(|| EpisodeLanes::new(shared, s, range.clone()));
         let EpisodeLanes {
             scenario,
             model,
+            gains,
             block,
             sums,
+            ahead,
         } = lanes;
-        (Some(scenario), &*model, block, Some(sums))
+        if scheduled {
+            for l in (0..n).filter(|&l| alive.0[l]) {
+                gains.set(l, &s.active[start + l]);
+            }
+        }
+        // Lanes of this step alone have no next step.
+        let ahead = (keeps && !scheduled).then_some(ahead);
+        (scenario, &*model, &*gains, block, Some(sums), ahead)
     } else {
+        let scenario = scenario_alone.insert(ScenarioLanes::new(&s.scenarios[range.clone()]));
         let model = model_alone.insert(Model::gather(&s.plants[range.clone()]));
+        let gains = gains_alone.insert(gain_lanes(shared, &s.active[range.clone()]));
         let block = narrow.insert(Block::gather(&s.lanes[range.clone()]));
-        (None, &*model, block, None)
+        (scenario, &*model, &*gains, block, None, None)
     };
     let mut run = BlockRun {
         scenarios: &mut s.scenarios[range.clone()],
-        kept: scenario_lanes,
         sums,
+        ahead,
         rngs: &mut s.rngs[range.clone()],
         metrics: &mut s.metrics[range.clone()],
         alive,
@@ -240,11 +268,11 @@ pub(super) fn step_block<const W: usize>(
     };
     let observation = Frames {
         shared,
-        gains: &gains,
+        gains,
         model,
         drive: &drive,
     }
-    .run(&mut run);
+    .run(&mut run, scenario);
     let totals = run.totals;
     if let Some(block) = &narrow {
         for l in (0..n).filter(|&l| alive.0[l]) {
@@ -285,15 +313,14 @@ pub(super) fn step_block<const W: usize>(
 /// What the ticks of a block's agent step read and write.
 struct BlockRun<'a, const W: usize> {
     scenarios: &'a mut [Scenario],
-    /// The scenarios' lanes of a block of [`BLOCK`] lanes, kept in memory;
-    /// the ticks run a copy of them (a local value, which the compiler
-    /// keeps apart from memory it cannot see) and put it back. A narrower
-    /// block has none and builds its own.
-    kept: Option<&'a mut ScenarioLanes<W>>,
     /// The metric sums of a block of [`BLOCK`] lanes, which the ticks add
     /// to in place; a narrower block gathers its own from `metrics` and
     /// scatters them back.
     sums: Option<&'a mut MetricsLanes<W>>,
+    /// Where kept lanes hold their next tick's reference and command
+    /// ([`Ahead`]): the first tick takes them from there if they are, and
+    /// the step puts its own there; none for lanes of one step alone.
+    ahead: Option<&'a mut Option<Ahead<W>>>,
     rngs: &'a mut [ScenarioRng],
     metrics: &'a mut [MetricsAccumulator],
     /// Lanes still in their episode.
@@ -311,19 +338,20 @@ struct BlockRun<'a, const W: usize> {
 #[cfg(target_arch = "x86_64")]
 #[allow(non_snake_case)]
 mod compiled {
-    use super::{BlockRun, Frames, ObservationLanes};
+    use super::{BlockRun, Frames, ObservationLanes, ScenarioLanes};
 
     macro_rules! modules {
         ([] $($name:ident => [$($feature:tt),*];)*) => {$(
             pub(super) mod $name {
-                use super::{BlockRun, Frames, ObservationLanes};
+                use super::{BlockRun, Frames, ObservationLanes, ScenarioLanes};
 
                 hydroarm_numerics::with_features!([$($feature),*]
                     pub(in super::super) fn run<const L: usize>(
                         f: &Frames<'_, L>,
                         run: &mut BlockRun<'_, L>,
+                        lanes: &mut ScenarioLanes<L>,
                     ) -> ObservationLanes<L> {
-                        f.run_generic(&f.shared.settings, run)
+                        f.run_generic(&f.shared.settings, run, lanes)
                     }
                 );
             }
@@ -346,14 +374,18 @@ impl<const W: usize> Frames<'_, W> {
     /// [`Frames::run_generic`] compiled for each instruction set of
     /// [`hydroarm_numerics::instruction_sets!`], or the baseline one; returns
     /// the observation features of the lanes that stepped, at their new state.
-    fn run(&self, run: &mut BlockRun<'_, W>) -> ObservationLanes<W> {
+    ///
+    /// The scenarios' lanes are an argument of their own, not a field of
+    /// `run`: the compiler then knows that no other reference reaches them
+    /// (as it would of a local copy) and keeps them in registers where it can.
+    fn run(&self, run: &mut BlockRun<'_, W>, lanes: &mut ScenarioLanes<W>) -> ObservationLanes<W> {
         let settings = &self.shared.settings;
         if W == 1 {
             // A single lane is scalar code: wider registers do not help it.
             // The paper's loop is compiled with its flags known (the same bits).
             return match settings.held_still() {
-                Some(still) => self.run_generic(&still, run),
-                None => self.run_generic(settings, run),
+                Some(still) => self.run_generic(&still, run, lanes),
+                None => self.run_generic(settings, run, lanes),
             };
         }
         let frames = self;
@@ -364,14 +396,14 @@ impl<const W: usize> Frames<'_, W> {
                         // SAFETY: `InstructionSet::resolve` checked that the CPU
                         // has these features.
                         #[cfg(target_arch = "x86_64")]
-                        return unsafe { compiled::$name::run(frames, run) };
+                        return unsafe { compiled::$name::run(frames, run, lanes) };
                     })*
                     _ => {}
                 }
             };
         }
         hydroarm_numerics::instruction_sets!(dispatch);
-        self.run_generic(settings, run)
+        self.run_generic(settings, run, lanes)
     }
 
     /// The ticks with `settings`, the shared settings or a copy of them
@@ -381,11 +413,12 @@ impl<const W: usize> Frames<'_, W> {
         &self,
         settings: &LoopSettings,
         run: &mut BlockRun<'_, W>,
+        lanes: &mut ScenarioLanes<W>,
     ) -> ObservationLanes<W> {
         let BlockRun {
             scenarios,
-            kept,
             sums,
+            ahead,
             rngs,
             metrics,
             alive,
@@ -408,15 +441,8 @@ impl<const W: usize> Frames<'_, W> {
         };
         let mut pending = MetricsLanes::<W>::pending(metrics);
         let mut record = BlockRecord::default();
-        // `W` is known where this is compiled: one of the two is left.
-        let mut lanes = if W == BLOCK {
-            **kept
-                .as_mut()
-                .expect("a block of BLOCK lanes has kept lanes")
-        } else {
-            ScenarioLanes::new(scenarios)
-        };
-        for _ in 0..shared.config.frame_skip {
+        let first = ahead.as_deref().and_then(Option::as_ref);
+        for k in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
             }
@@ -426,12 +452,13 @@ impl<const W: usize> Frames<'_, W> {
                 self.gains,
                 self.model,
                 scenarios,
-                &mut lanes,
+                lanes,
                 rngs,
                 self.drive,
                 alive,
                 block,
                 &mut record,
+                first.filter(|_| k == 0),
             );
             let sample = record.samples();
             acc.add(&sample, dt, &shared.recovery, alive, &mut pending, metrics);
@@ -463,7 +490,7 @@ impl<const W: usize> Frames<'_, W> {
         if W != BLOCK {
             acc.scatter(metrics);
         }
-        let observation = ObservationLanes::new(
+        let (observation, next) = ObservationLanes::new(
             shared,
             self.gains,
             block,
@@ -471,10 +498,10 @@ impl<const W: usize> Frames<'_, W> {
             &mut lanes.reference,
             stepped,
         );
-        if W == BLOCK {
-            if let Some(kept) = kept {
-                **kept = lanes;
-            }
+        // A lane that did not step (it only reset) has no observation here,
+        // so its next tick has nothing computed ahead.
+        if let Some(ahead) = ahead {
+            **ahead = stepped.all().then_some(next);
         }
         observation
     }

@@ -8,7 +8,7 @@ use hydroarm_scenario::{ReferenceLanes, Scenario};
 use super::batch::Slots;
 use super::{Shared, RENDER_WIDTH};
 use crate::config::ObservationConfig;
-use crate::tick::Block;
+use crate::tick::{Ahead, Block};
 
 /// Per-joint observation features, in order; each is two values (joint 1,
 /// joint 2), but for `previous_action`, which is the whole previous action
@@ -64,12 +64,35 @@ fn to_f32(x: f64) -> f32 {
     x.clamp(-1e30, 1e30) as f32
 }
 
+/// [`to_f32`] of each lane, or 0 where a lane is not finite, as an
+/// observation writes it.
+#[inline(always)]
+fn to_f32_lanes<const L: usize>(x: Lanes<L>, finite: Mask<L>) -> [f32; L] {
+    let x = finite.select(x.clamp(-1e30, 1e30), Lanes::splat(0.0));
+    let mut out = [0.0; L];
+    for l in 0..L {
+        out[l] = x.0[l] as f32;
+    }
+    out
+}
+
+/// The per-joint features computed in lanes: the ten of
+/// [`OBSERVATION_FEATURES`] before the previous action, then the two
+/// [`PRIVILEGED_FEATURES`].
+const LANE_FEATURES: usize = 12;
+
 /// The observation features of a block's lanes, the first twelve of
-/// [`write_observation`]'s (all but the mean tracking error), and the
-/// render state's time, true state and reference `θd`.
+/// [`write_observation`]'s (all but the mean tracking error) as they are
+/// written, and the render state's time, true state and reference `θd`.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct ObservationLanes<const L: usize> {
-    features: [Pair<L>; 12],
+    /// Feature `k`, joint `j`, lane `l` at `[k][j][l]`: clamped into `f32`'s
+    /// range, or 0 where it is not finite.
+    features: [[[f32; L]; 2]; LANE_FEATURES],
+    /// The lanes whose first ten features are all finite.
+    finite: Mask<L>,
+    /// The lanes whose privileged features are both finite.
+    finite_privileged: Mask<L>,
     t: Lanes<L>,
     theta: Pair<L>,
     theta_dot: Pair<L>,
@@ -81,7 +104,8 @@ impl<const L: usize> ObservationLanes<L> {
     /// `alive` are not used), lane `l` with `scenarios[l]`, its reference
     /// sampled by `reference`, and lane `l` of `gains`: one call of the
     /// baseline's command (what the controller commands at the next tick
-    /// before any action) for the whole block.
+    /// before any action) for the whole block. The reference and the command
+    /// are also those of the block's next tick, and are returned for it.
     #[inline(always)]
     pub(super) fn new(
         shared: &Shared,
@@ -90,7 +114,7 @@ impl<const L: usize> ObservationLanes<L> {
         scenarios: &[Scenario],
         reference: &mut ReferenceLanes<L>,
         alive: Mask<L>,
-    ) -> Self {
+    ) -> (Self, Ahead<L>) {
         let o = &shared.config.observation;
         let dt = shared.settings.dt_ctrl;
         let t = Lanes::from_fn(|l| block.tick[l] as f64 * dt);
@@ -100,7 +124,7 @@ impl<const L: usize> ObservationLanes<L> {
             .baseline
             .command_lanes(gains, &block.xhat, &block.y, &r);
         let (xhat, y, state) = (&block.xhat, &block.y, &block.state);
-        let mut features = [[Lanes::<L>::splat(0.0); 2]; 12];
+        let mut features = [[Lanes::<L>::splat(0.0); 2]; LANE_FEATURES];
         for j in 0..2 {
             features[0][j] = (r[0][j] - y[j]) / o.error_scale;
             features[1][j] = (r[1][j] - xhat.xhat2[j]) / o.velocity_scale;
@@ -114,13 +138,35 @@ impl<const L: usize> ObservationLanes<L> {
             features[10][j] = state.theta[j] / o.angle_scale;
             features[11][j] = state.theta_dot[j] / o.velocity_scale;
         }
-        Self {
-            features,
+        let (mut finite, mut finite_privileged) = (Mask::splat(true), Mask::splat(true));
+        let mut written = [[[0.0; L]; 2]; LANE_FEATURES];
+        for (k, (written, features)) in written.iter_mut().zip(&features).enumerate() {
+            for (written, &x) in written.iter_mut().zip(features) {
+                let ok = x.is_finite();
+                if k < 10 {
+                    finite = finite & ok;
+                } else {
+                    finite_privileged = finite_privileged & ok;
+                }
+                *written = to_f32_lanes(x, ok);
+            }
+        }
+        let lanes = Self {
+            features: written,
+            finite,
+            finite_privileged,
             t,
             theta: state.theta,
             theta_dot: state.theta_dot,
             theta_d: r[0],
-        }
+        };
+        (
+            lanes,
+            Ahead {
+                reference: r,
+                command,
+            },
+        )
     }
 
     /// Environment `i`'s, computed for it alone (the same lane arithmetic as
@@ -135,6 +181,7 @@ impl<const L: usize> ObservationLanes<L> {
             &mut ReferenceLanes::new(scenarios),
             Mask::splat(true),
         )
+        .0
     }
 }
 
@@ -157,19 +204,30 @@ pub(super) fn write_observation<const L: usize>(
         &mut s.out.obs[d * i..d * (i + 1)]
     };
     // The first ten features, the previous action, then the optional ones.
-    let mut finite = true;
+    let (features, a) = (&lanes.features, s.prev_action[i].len());
+    let (head, rest) = buf.split_at_mut(20);
+    for (dst, x) in head.iter_mut().zip(features[..10].iter().flatten()) {
+        *dst = x[l];
+    }
+    let mut finite = lanes.finite.0[l];
+    let (actions, rest) = rest.split_at_mut(a);
+    for (dst, &x) in actions.iter_mut().zip(&s.prev_action[i]) {
+        finite &= x.is_finite();
+        *dst = if x.is_finite() { to_f32(x) } else { 0.0 };
+    }
     let mut k = 0;
+    if o.privileged {
+        for (dst, x) in rest.iter_mut().zip(features[10..].iter().flatten()) {
+            *dst = x[l];
+        }
+        finite &= lanes.finite_privileged.0[l];
+        k = 4;
+    }
     let mut put = |x: f64| {
         finite &= x.is_finite();
-        buf[k] = if x.is_finite() { to_f32(x) } else { 0.0 };
+        rest[k] = if x.is_finite() { to_f32(x) } else { 0.0 };
         k += 1;
     };
-    let features = &lanes.features;
-    features[..10].iter().flatten().for_each(|x| put(x.0[l]));
-    s.prev_action[i].iter().for_each(|&x| put(x));
-    if o.privileged {
-        features[10..12].iter().flatten().for_each(|x| put(x.0[l]));
-    }
     if o.mean_error {
         let e = s.step_error[i];
         put(e[0] / o.error_scale);
@@ -189,4 +247,40 @@ pub(super) fn write_observation<const L: usize>(
         lanes.t.0[l],
     ]);
     finite
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn features_in_lanes_are_written_as_one_value_at_a_time() {
+        // Each value as `write_observation` writes a scalar one: clamped into
+        // f32's range, 0 where it is not finite.
+        let values = [
+            1.5,
+            -0.0,
+            1e-310,
+            3e38,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -2.75e-3,
+        ];
+        for chunk in values.chunks(4) {
+            let x = Lanes::<4>::from_fn(|l| chunk.get(l).copied().unwrap_or(0.25));
+            let finite = x.is_finite();
+            let lanes = to_f32_lanes(x, finite);
+            for l in 0..4 {
+                let v = x.0[l];
+                let one = if v.is_finite() { to_f32(v) } else { 0.0 };
+                assert_eq!(lanes[l].to_bits(), one.to_bits(), "{v}");
+                assert_eq!(finite.0[l], v.is_finite(), "{v}");
+            }
+        }
+        assert_eq!(to_f32(1e300), 1e30_f32);
+        assert_eq!(to_f32(-1e300), -1e30_f32);
+    }
 }
