@@ -318,8 +318,9 @@ struct BlockRun<'a, const W: usize> {
     /// scatters them back.
     sums: Option<&'a mut MetricsLanes<W>>,
     /// Where kept lanes hold their next tick's reference and command
-    /// ([`Ahead`]): the first tick takes them from there if they are, and
-    /// the step puts its own there; none for lanes of one step alone.
+    /// ([`Ahead`]): the first tick uses them if there are any, and the step
+    /// puts its observation's there; none for lanes of one step alone and
+    /// in the gain-scheduling modes.
     ahead: Option<&'a mut Option<Ahead<W>>>,
     rngs: &'a mut [ScenarioRng],
     metrics: &'a mut [MetricsAccumulator],

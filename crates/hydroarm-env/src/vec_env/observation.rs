@@ -36,7 +36,7 @@ pub const MEAN_ERROR_FEATURE: &str = "mean_tracking_error";
 
 /// The length of an observation with `action_dim` action components.
 pub(super) fn obs_dim(o: &ObservationConfig, action_dim: usize) -> usize {
-    2 * (OBSERVATION_FEATURES.len() - 1)
+    2 * HEAD_FEATURES
         + action_dim
         + 2 * PRIVILEGED_FEATURES.len() * usize::from(o.privileged)
         + 2 * usize::from(o.mean_error)
@@ -76,10 +76,13 @@ fn to_f32_lanes<const L: usize>(x: Lanes<L>, finite: Mask<L>) -> [f32; L] {
     out
 }
 
-/// The per-joint features computed in lanes: the ten of
-/// [`OBSERVATION_FEATURES`] before the previous action, then the two
-/// [`PRIVILEGED_FEATURES`].
-const LANE_FEATURES: usize = 12;
+/// The per-joint features of [`OBSERVATION_FEATURES`] before the previous
+/// action.
+const HEAD_FEATURES: usize = OBSERVATION_FEATURES.len() - 1;
+
+/// The per-joint features computed in lanes: the [`HEAD_FEATURES`], then
+/// the [`PRIVILEGED_FEATURES`].
+const LANE_FEATURES: usize = HEAD_FEATURES + PRIVILEGED_FEATURES.len();
 
 /// The observation features of a block's lanes, the first twelve of
 /// [`write_observation`]'s (all but the mean tracking error) as they are
@@ -89,7 +92,7 @@ pub(super) struct ObservationLanes<const L: usize> {
     /// Feature `k`, joint `j`, lane `l` at `[k][j][l]`: clamped into `f32`'s
     /// range, or 0 where it is not finite.
     features: [[[f32; L]; 2]; LANE_FEATURES],
-    /// The lanes whose first ten features are all finite.
+    /// The lanes whose [`HEAD_FEATURES`] are all finite.
     finite: Mask<L>,
     /// The lanes whose privileged features are both finite.
     finite_privileged: Mask<L>,
@@ -143,7 +146,7 @@ impl<const L: usize> ObservationLanes<L> {
         for (k, (written, features)) in written.iter_mut().zip(&features).enumerate() {
             for (written, &x) in written.iter_mut().zip(features) {
                 let ok = x.is_finite();
-                if k < 10 {
+                if k < HEAD_FEATURES {
                     finite = finite & ok;
                 } else {
                     finite_privileged = finite_privileged & ok;
@@ -203,10 +206,13 @@ pub(super) fn write_observation<const L: usize>(
     } else {
         &mut s.out.obs[d * i..d * (i + 1)]
     };
-    // The first ten features, the previous action, then the optional ones.
+    // The head features, the previous action, then the optional ones.
     let (features, a) = (&lanes.features, s.prev_action[i].len());
-    let (head, rest) = buf.split_at_mut(20);
-    for (dst, x) in head.iter_mut().zip(features[..10].iter().flatten()) {
+    let (head, rest) = buf.split_at_mut(2 * HEAD_FEATURES);
+    for (dst, x) in head
+        .iter_mut()
+        .zip(features[..HEAD_FEATURES].iter().flatten())
+    {
         *dst = x[l];
     }
     let mut finite = lanes.finite.0[l];
@@ -217,11 +223,14 @@ pub(super) fn write_observation<const L: usize>(
     }
     let mut k = 0;
     if o.privileged {
-        for (dst, x) in rest.iter_mut().zip(features[10..].iter().flatten()) {
+        for (dst, x) in rest
+            .iter_mut()
+            .zip(features[HEAD_FEATURES..].iter().flatten())
+        {
             *dst = x[l];
         }
         finite &= lanes.finite_privileged.0[l];
-        k = 4;
+        k = 2 * PRIVILEGED_FEATURES.len();
     }
     let mut put = |x: f64| {
         finite &= x.is_finite();
