@@ -1122,3 +1122,53 @@ fn the_power_term_sums_to_the_energy_metric_over_an_episode() {
         assert!((e - want).abs() <= 1e-9 * want, "env {i}: {e} vs {want}");
     }
 }
+
+#[test]
+fn the_optional_features_follow_the_previous_action_in_every_block() {
+    // 19 environments: a kept block of 16, then three in a narrower block.
+    // Every row holds the lanes' head features, the previous action, the
+    // true state and the mean error, in that order.
+    let n = 19;
+    let run = |mean_error: bool| {
+        let mut config = EnvConfig {
+            duration: 0.5,
+            frame_skip: 5,
+            ..EnvConfig::default()
+        };
+        config.observation.privileged = true;
+        config.observation.mean_error = mean_error;
+        let mut env = VecEnv::new(config, n).unwrap();
+        let mut buf = Buffers::for_env(&env);
+        env.reset(Some(3), None, None, buf.outputs()).unwrap();
+        let a = env.action_dim();
+        let mut rows = Vec::new();
+        for k in 0..6 {
+            let actions: Vec<f64> = (0..n * a)
+                .map(|x| ((k * 5 + x) as f64 * 0.41).sin() * 1.5)
+                .collect();
+            env.step(&actions, buf.outputs()).unwrap();
+            let states: Vec<_> = (0..n).map(|i| env.state(i).to_array()).collect();
+            rows.push((actions, states, buf.obs.clone()));
+        }
+        (env.obs_dim(), a, env.config().observation, rows)
+    };
+    let (d, a, o, rows) = run(true);
+    let (d_without, _, _, rows_without) = run(false);
+    assert_eq!((d, d_without), (20 + a + 6, 20 + a + 4));
+    for ((actions, states, obs), (_, _, without)) in rows.iter().zip(&rows_without) {
+        for i in 0..n {
+            let row = &obs[d * i..d * (i + 1)];
+            for c in 0..a {
+                assert_eq!(row[20 + c], actions[a * i + c].clamp(-1.0, 1.0) as f32);
+            }
+            let s = states[i];
+            for j in 0..2 {
+                assert_eq!(row[20 + a + j], (s[j] / o.angle_scale) as f32, "env {i}");
+                assert_eq!(row[22 + a + j], (s[2 + j] / o.velocity_scale) as f32);
+            }
+            assert!(row[24 + a..].iter().all(|x| x.is_finite() && *x != 0.0));
+            // The mean error is appended last: without it the rest is the same.
+            assert_eq!(&row[..d - 2], &without[d_without * i..d_without * (i + 1)]);
+        }
+    }
+}
