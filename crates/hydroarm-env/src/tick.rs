@@ -429,12 +429,6 @@ fn control<const L: usize>(
 ) -> CommandLanes<L> {
     let t = Lanes::from_fn(|l| block.tick[l] as f64 * settings.dt_ctrl);
     let after = Lanes::from_fn(|l| previous_tick_time(block.tick[l], settings));
-    match ahead {
-        Some(ahead) => record.reference = ahead.reference,
-        None => lanes
-            .reference
-            .sample(scenarios, t, alive, &mut record.reference),
-    }
     lanes.disturbance.sample(
         scenarios,
         t,
@@ -450,9 +444,19 @@ fn control<const L: usize>(
             }
         }
     }
+    // The reference and the disturbance are sampled from parts of the
+    // scenarios apart from each other, so their order does not matter.
     let command = match ahead {
-        Some(ahead) => ahead.command,
-        None => baseline.command_lanes(gains, &block.xhat, &block.y, &record.reference),
+        Some(ahead) => {
+            record.reference = ahead.reference;
+            ahead.command
+        }
+        None => {
+            lanes
+                .reference
+                .sample(scenarios, t, alive, &mut record.reference);
+            baseline.command_lanes(gains, &block.xhat, &block.y, &record.reference)
+        }
     };
     let tau_w = match drive.mode {
         DriveMode::Baseline => command.tau_w,

@@ -224,8 +224,7 @@ pub(super) fn step_block<const W: usize>(
     let range = start..start + n;
     // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
     // of this step alone); a narrower one builds its lanes for this step.
-    let (mut temporary, mut model_alone, mut gains_alone) = (None, None, None);
-    let (mut narrow, mut scenario_alone) = (None, None);
+    let (mut temporary, mut narrow) = (None, None);
     let (scenario, model, gains, block, sums, ahead) = if W == BLOCK {
         let keeps = kept.is_some();
         let slot = match &mut kept {
@@ -250,10 +249,12 @@ pub(super) fn step_block<const W: usize>(
         let ahead = (keeps && !scheduled).then_some(ahead);
         (scenario, &*model, &*gains, block, Some(sums), ahead)
     } else {
-        let scenario = scenario_alone.insert(ScenarioLanes::new(&s.scenarios[range.clone()]));
-        let model = model_alone.insert(Model::gather(&s.plants[range.clone()]));
-        let gains = gains_alone.insert(gain_lanes(shared, &s.active[range.clone()]));
-        let block = narrow.insert(Block::gather(&s.lanes[range.clone()]));
+        let (scenario, model, gains, block) = narrow.insert((
+            ScenarioLanes::new(&s.scenarios[range.clone()]),
+            Model::gather(&s.plants[range.clone()]),
+            gain_lanes(shared, &s.active[range.clone()]),
+            Block::gather(&s.lanes[range.clone()]),
+        ));
         (scenario, &*model, &*gains, block, None, None)
     };
     let mut run = BlockRun {
@@ -274,7 +275,7 @@ pub(super) fn step_block<const W: usize>(
     }
     .run(&mut run, scenario);
     let totals = run.totals;
-    if let Some(block) = &narrow {
+    if let Some((_, _, _, block)) = &narrow {
         for l in (0..n).filter(|&l| alive.0[l]) {
             s.lanes[start + l] = block.lane(l);
         }

@@ -188,6 +188,32 @@ impl<const L: usize> ObservationLanes<L> {
     }
 }
 
+/// An observation row being written, value after value.
+struct Row<'a> {
+    buf: &'a mut [f32],
+    /// The next value's index.
+    k: usize,
+    /// Whether every value written so far was finite.
+    finite: bool,
+}
+
+impl Row<'_> {
+    /// Lane `l` of `features`, written as they are (finite, in `f32`'s range).
+    fn lane<const L: usize>(&mut self, features: &[[[f32; L]; 2]], l: usize) {
+        for x in features.iter().flatten() {
+            self.buf[self.k] = x[l];
+            self.k += 1;
+        }
+    }
+
+    /// `x`, clamped into `f32`'s range, or 0 if it is not finite.
+    fn value(&mut self, x: f64) {
+        self.finite &= x.is_finite();
+        self.buf[self.k] = if x.is_finite() { to_f32(x) } else { 0.0 };
+        self.k += 1;
+    }
+}
+
 /// Writes environment `i`'s observation (into `final_obs` if `final_slot`) and
 /// its render state from its slots and lane `l` of `lanes`; returns whether
 /// every feature was finite (a non-finite one is written as 0).
@@ -207,41 +233,24 @@ pub(super) fn write_observation<const L: usize>(
         &mut s.out.obs[d * i..d * (i + 1)]
     };
     // The head features, the previous action, then the optional ones.
-    let (features, a) = (&lanes.features, s.prev_action[i].len());
-    let (head, rest) = buf.split_at_mut(2 * HEAD_FEATURES);
-    for (dst, x) in head
-        .iter_mut()
-        .zip(features[..HEAD_FEATURES].iter().flatten())
-    {
-        *dst = x[l];
-    }
-    let mut finite = lanes.finite.0[l];
-    let (actions, rest) = rest.split_at_mut(a);
-    for (dst, &x) in actions.iter_mut().zip(&s.prev_action[i]) {
-        finite &= x.is_finite();
-        *dst = if x.is_finite() { to_f32(x) } else { 0.0 };
-    }
-    let mut k = 0;
-    if o.privileged {
-        for (dst, x) in rest
-            .iter_mut()
-            .zip(features[HEAD_FEATURES..].iter().flatten())
-        {
-            *dst = x[l];
-        }
-        finite &= lanes.finite_privileged.0[l];
-        k = 2 * PRIVILEGED_FEATURES.len();
-    }
-    let mut put = |x: f64| {
-        finite &= x.is_finite();
-        rest[k] = if x.is_finite() { to_f32(x) } else { 0.0 };
-        k += 1;
+    let features = &lanes.features;
+    let mut row = Row {
+        buf,
+        k: 0,
+        finite: lanes.finite.0[l],
     };
+    row.lane(&features[..HEAD_FEATURES], l);
+    s.prev_action[i].iter().for_each(|&x| row.value(x));
+    if o.privileged {
+        row.lane(&features[HEAD_FEATURES..], l);
+        row.finite &= lanes.finite_privileged.0[l];
+    }
     if o.mean_error {
         let e = s.step_error[i];
-        put(e[0] / o.error_scale);
-        put(e[1] / o.error_scale);
+        row.value(e[0] / o.error_scale);
+        row.value(e[1] / o.error_scale);
     }
+    let finite = row.finite;
     let tau = s.last_tau[i];
     let at = |p: &Pair<L>, j: usize| p[j].0[l];
     s.out.render_state[RENDER_WIDTH * i..RENDER_WIDTH * (i + 1)].copy_from_slice(&[
