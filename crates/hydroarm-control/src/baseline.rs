@@ -154,7 +154,7 @@ pub struct Command {
 }
 
 /// [`Command`] for `L` lanes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CommandLanes<const L: usize> {
     /// The observer's right-hand side without the input term.
     pub rates: RatesLanes<L>,

@@ -286,7 +286,7 @@ pub struct TickRecord {
 /// finds them; the tick given them uses them instead of sampling and
 /// commanding again (the same bits). They are valid only while none of
 /// those changes.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Ahead<const L: usize> {
     /// `[θd, θ̇d, θ̈d]` at the tick's time.
     pub reference: [Pair<L>; 3],

@@ -112,7 +112,7 @@ impl<const L: usize> StateLanes<L> {
 }
 
 /// A symmetric 2×2 matrix per lane (`Mw`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Sym<const L: usize> {
     /// Entry (1, 1).
     pub m11: Lanes<L>,

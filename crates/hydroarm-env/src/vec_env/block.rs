@@ -87,10 +87,15 @@ pub(super) struct EpisodeLanes<const W: usize> {
     block: Block<W>,
     sums: MetricsLanes<W>,
     /// The next tick's reference and baseline command, computed for the
-    /// last step's observation of every lane; none after a step in which a
-    /// lane only reset, and none in a gain-scheduling mode, where each
-    /// step's action sets the parameters again.
-    ahead: Option<Ahead<W>>,
+    /// last step's observation of every lane.
+    ahead: Ahead<W>,
+    /// Whether `ahead` holds them: not before the first step, not after a
+    /// step in which a lane only reset (it has no observation), and never in
+    /// a gain-scheduling mode, where each step's action sets the parameters
+    /// again.
+    ahead_valid: bool,
+    /// The last step's observation features.
+    observation: ObservationLanes<W>,
 }
 
 impl<const W: usize> EpisodeLanes<W> {
@@ -102,7 +107,9 @@ impl<const W: usize> EpisodeLanes<W> {
             gains: gain_lanes(shared, &s.active[range.clone()]),
             block: Block::gather(&s.lanes[range.clone()]),
             sums: MetricsLanes::gather(&s.metrics[range]),
-            ahead: None,
+            ahead: Ahead::default(),
+            ahead_valid: false,
+            observation: ObservationLanes::zeros(),
         }
     }
 
@@ -178,137 +185,279 @@ pub(super) fn step_block<const W: usize>(
     s: &mut Slots<'_>,
     start: usize,
     n: usize,
-    mut kept: Option<&mut Option<EpisodeLanes<W>>>,
+    kept: Option<&mut Option<EpisodeLanes<W>>>,
 ) {
-    let config = &shared.config;
-    let scale = match config.control {
-        Control::Direct => shared.phi,
-        Control::Residual | Control::GainsResidual | Control::Gains => config.residual_scale,
-    };
-    let (has_torque, dim) = (config.control.has_torque(), shared.action_dim);
-    let knobs = 2 * usize::from(has_torque);
-    let scheduled = !shared.schedule.is_empty();
-    let mut alive = Mask::<W>::splat(false);
-    let mut torque = [Lanes::<W>::splat(0.0); 2];
-    for l in 0..n {
-        let i = start + l;
-        s.out.has_final[i] = false;
-        if s.phase[i] == Phase::Ended {
-            // Its lanes were dropped when its episode ended (or it was
-            // restored), before this step builds them again.
-            reset_one(shared, s, i);
-            continue;
-        }
-        let a = &s.actions[dim * i..dim * (i + 1)];
-        if has_torque {
-            for j in 0..2 {
-                torque[j].0[l] = a[j] * scale;
-            }
-        }
-        if scheduled {
-            s.active[i] = shared.schedule.apply(&s.gains[i], &a[knobs..]);
-        }
-        alive.0[l] = true;
-    }
-    if !alive.any() {
+    let Some(step) = BlockStep::<W>::take(shared, s, start, n) else {
         return;
+    };
+    // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
+    // of this step alone); a narrower one builds its lanes for this step.
+    // Each has a function of its own, and so a stack frame of its own: the
+    // kept block's, run most, then holds none of the others' lanes.
+    match kept {
+        Some(kept) => step_kept(shared, s, &step, kept),
+        None if W == BLOCK => step_padded(shared, s, &step),
+        None => step_narrow(shared, s, &step),
     }
-    let drive = Drive {
-        mode: match config.control {
+}
+
+/// The environments of a block's agent step and the actions it applies.
+struct BlockStep<const W: usize> {
+    /// The first environment's index in the slots.
+    start: usize,
+    /// The block's environments, `start .. start + n`.
+    n: usize,
+    /// The lanes still in their episode.
+    alive: Mask<W>,
+    drive: Drive<W>,
+}
+
+impl<const W: usize> BlockStep<W> {
+    /// The actions of environments `start .. start + n` of `s` as the ticks
+    /// apply them, and the lanes still in their episode; the environments
+    /// whose episode ended reset instead. `None` if none is in its episode.
+    #[inline(always)]
+    fn take(shared: &Shared, s: &mut Slots<'_>, start: usize, n: usize) -> Option<Self> {
+        let config = &shared.config;
+        let scale = match config.control {
+            Control::Direct => shared.phi,
+            Control::Residual | Control::GainsResidual | Control::Gains => config.residual_scale,
+        };
+        let (has_torque, dim) = (config.control.has_torque(), shared.action_dim);
+        let knobs = 2 * usize::from(has_torque);
+        let scheduled = !shared.schedule.is_empty();
+        let mut alive = Mask::<W>::splat(false);
+        let mut torque = [Lanes::<W>::splat(0.0); 2];
+        for l in 0..n {
+            let i = start + l;
+            s.out.has_final[i] = false;
+            if s.phase[i] == Phase::Ended {
+                // Its lanes were dropped when its episode ended (or it was
+                // restored), before this step builds them again.
+                reset_one(shared, s, i);
+                continue;
+            }
+            let a = &s.actions[dim * i..dim * (i + 1)];
+            if has_torque {
+                for j in 0..2 {
+                    torque[j].0[l] = a[j] * scale;
+                }
+            }
+            if scheduled {
+                s.active[i] = shared.schedule.apply(&s.gains[i], &a[knobs..]);
+            }
+            alive.0[l] = true;
+        }
+        let mode = match config.control {
             Control::Direct => DriveMode::Direct,
             Control::Residual | Control::GainsResidual => DriveMode::Residual,
             Control::Gains => DriveMode::Baseline,
-        },
-        torque,
-    };
-    let range = start..start + n;
-    // A block of `BLOCK` lanes runs lanes kept in memory (a padded one, lanes
-    // of this step alone); a narrower one builds its lanes for this step.
-    let (mut temporary, mut narrow) = (None, None);
-    let (scenario, model, gains, block, sums, ahead) = if W == BLOCK {
-        let keeps = kept.is_some();
-        let slot = match &mut kept {
-            Some(kept) => &mut **kept,
-            None => &mut temporary,
         };
-        let lanes = slot.get_or_insert_with(|| EpisodeLanes::new(shared, s, range.clone()));
-        let EpisodeLanes {
-            scenario,
-            model,
-            gains,
-            block,
-            sums,
-            ahead,
-        } = lanes;
-        if scheduled {
-            for l in (0..n).filter(|&l| alive.0[l]) {
-                gains.set(l, &s.active[start + l]);
-            }
-        }
-        // Lanes of this step alone have no next step.
-        let ahead = (keeps && !scheduled).then_some(ahead);
-        (scenario, &*model, &*gains, block, Some(sums), ahead)
-    } else {
-        let (scenario, model, gains, block) = narrow.insert((
-            ScenarioLanes::new(&s.scenarios[range.clone()]),
-            Model::gather(&s.plants[range.clone()]),
-            gain_lanes(shared, &s.active[range.clone()]),
-            Block::gather(&s.lanes[range.clone()]),
-        ));
-        (scenario, &*model, &*gains, block, None, None)
-    };
-    let mut run = BlockRun {
-        scenarios: &mut s.scenarios[range.clone()],
+        alive.any().then_some(Self {
+            start,
+            n,
+            alive,
+            drive: Drive { mode, torque },
+        })
+    }
+
+    fn range(&self) -> std::ops::Range<usize> {
+        self.start..self.start + self.n
+    }
+
+    /// The lanes that stepped, in `0..n`.
+    fn stepped(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.n).filter(|&l| self.alive.0[l])
+    }
+}
+
+/// [`step_block`] of a full block with lanes kept across steps in `kept`
+/// (built first if it has none).
+fn step_kept<const W: usize>(
+    shared: &Shared,
+    s: &mut Slots<'_>,
+    step: &BlockStep<W>,
+    kept: &mut Option<EpisodeLanes<W>>,
+) {
+    if kept.is_none() {
+        build_kept(shared, s, step.range(), kept);
+    }
+    let lanes = kept.as_mut().expect("built above");
+    let ended = step_lanes(shared, s, step, lanes);
+    // An episode that ended has reset (SAME_STEP) or resets before its
+    // environment steps again, so the lanes are dropped; the other
+    // episodes' state goes back now.
+    if ended.any() {
+        let lanes = kept.take().expect("stepped above");
+        write_back_running(&lanes, s, step, ended);
+    }
+}
+
+/// Builds the kept lanes of environments `range` of `s` into `kept`, in a
+/// frame of its own: the lanes are built on the stack before they move.
+#[inline(never)]
+fn build_kept<const W: usize>(
+    shared: &Shared,
+    s: &Slots<'_>,
+    range: std::ops::Range<usize>,
+    kept: &mut Option<EpisodeLanes<W>>,
+) {
+    *kept = Some(EpisodeLanes::new(shared, s, range));
+}
+
+/// [`step_block`] of a padded block: lanes of this step alone, whose
+/// episodes' state goes back when it ends.
+#[inline(never)]
+fn step_padded<const W: usize>(shared: &Shared, s: &mut Slots<'_>, step: &BlockStep<W>) {
+    let mut lanes = EpisodeLanes::new(shared, s, step.range());
+    let ended = step_lanes(shared, s, step, &mut lanes);
+    write_back_running(&lanes, s, step, ended);
+}
+
+/// Writes the episodes' state of the lanes of `step` that stepped and did
+/// not end back to their environments in `s`.
+fn write_back_running<const W: usize>(
+    lanes: &EpisodeLanes<W>,
+    s: &mut Slots<'_>,
+    step: &BlockStep<W>,
+    ended: Mask<W>,
+) {
+    for l in step.stepped().filter(|&l| !ended.0[l]) {
+        let i = step.start + l;
+        lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
+    }
+}
+
+/// The ticks and the finish of a block of `BLOCK` lanes in `lanes`, which
+/// hold its episodes' state (an episode that ends takes its own back as it
+/// finishes); returns the lanes whose episode ended.
+#[inline(always)]
+fn step_lanes<const W: usize>(
+    shared: &Shared,
+    s: &mut Slots<'_>,
+    step: &BlockStep<W>,
+    lanes: &mut EpisodeLanes<W>,
+) -> Mask<W> {
+    let scheduled = !shared.schedule.is_empty();
+    let EpisodeLanes {
+        scenario,
+        model,
+        gains,
+        block,
         sums,
         ahead,
-        rngs: &mut s.rngs[range.clone()],
-        metrics: &mut s.metrics[range.clone()],
-        alive,
-        block,
-        totals: BlockTotals::default(),
-    };
-    let observation = Frames {
-        shared,
-        gains,
+        ahead_valid,
+        observation,
+    } = lanes;
+    if scheduled {
+        for l in step.stepped() {
+            gains.set(l, &s.active[step.start + l]);
+        }
+    }
+    let parts = TickLanes {
+        scenario,
         model,
-        drive: &drive,
-    }
-    .run(&mut run, scenario);
-    let totals = run.totals;
-    if let Some((_, _, _, block)) = &narrow {
-        for l in (0..n).filter(|&l| alive.0[l]) {
-            s.lanes[start + l] = block.lane(l);
-        }
-    }
-    // A block of `BLOCK` lanes holds its episodes' state in its lanes (kept
-    // or of this step alone): an episode that ends takes its own back as
-    // it finishes.
-    let resident = match &kept {
-        Some(kept) => kept.as_ref(),
-        None => temporary.as_ref(),
+        gains,
+        block,
+        sums: Some(sums),
+        ahead,
+        use_ahead: *ahead_valid,
+        observation,
     };
+    let totals = run_ticks(shared, s, step, parts);
+    *ahead_valid = !scheduled && step.alive.all();
+    finish_block(shared, s, step, &totals, &lanes.observation, Some(lanes))
+}
+
+/// [`step_block`] of a narrower block, whose lanes are built for this step.
+fn step_narrow<const W: usize>(shared: &Shared, s: &mut Slots<'_>, step: &BlockStep<W>) {
+    let range = step.range();
+    let mut scenario = ScenarioLanes::new(&s.scenarios[range.clone()]);
+    let model = Model::gather(&s.plants[range.clone()]);
+    let gains = gain_lanes(shared, &s.active[range.clone()]);
+    let mut block = Block::gather(&s.lanes[range]);
+    let (mut ahead, mut observation) = (Ahead::default(), ObservationLanes::zeros());
+    let parts = TickLanes {
+        scenario: &mut scenario,
+        model: &model,
+        gains: &gains,
+        block: &mut block,
+        sums: None,
+        ahead: &mut ahead,
+        use_ahead: false,
+        observation: &mut observation,
+    };
+    let totals = run_ticks(shared, s, step, parts);
+    for l in step.stepped() {
+        s.lanes[step.start + l] = block.lane(l);
+    }
+    finish_block(shared, s, step, &totals, &observation, None);
+}
+
+/// The lanes a block's ticks run in, wherever they are kept (see
+/// [`BlockRun`] for each).
+struct TickLanes<'a, const W: usize> {
+    scenario: &'a mut ScenarioLanes<W>,
+    model: &'a Model<W>,
+    gains: &'a GainLanes<W>,
+    block: &'a mut Block<W>,
+    sums: Option<&'a mut MetricsLanes<W>>,
+    ahead: &'a mut Ahead<W>,
+    use_ahead: bool,
+    observation: &'a mut ObservationLanes<W>,
+}
+
+/// Runs the ticks of `step` in `lanes`, with the environments' scenarios,
+/// random streams and metrics in `s`; returns what the step added up.
+#[inline(always)]
+fn run_ticks<const W: usize>(
+    shared: &Shared,
+    s: &mut Slots<'_>,
+    step: &BlockStep<W>,
+    lanes: TickLanes<'_, W>,
+) -> BlockTotals<W> {
+    let range = step.range();
+    let mut totals = BlockTotals::default();
+    let mut run = BlockRun {
+        scenarios: &mut s.scenarios[range.clone()],
+        sums: lanes.sums,
+        ahead: lanes.ahead,
+        use_ahead: lanes.use_ahead,
+        observation: lanes.observation,
+        rngs: &mut s.rngs[range.clone()],
+        metrics: &mut s.metrics[range],
+        alive: step.alive,
+        block: lanes.block,
+        totals: &mut totals,
+    };
+    Frames {
+        shared,
+        gains: lanes.gains,
+        model: lanes.model,
+        drive: &step.drive,
+    }
+    .run(&mut run, lanes.scenario);
+    totals
+}
+
+/// Finishes the step of each environment of `step` that stepped with its
+/// `totals` and `observation` lane, `resident` holding their episodes'
+/// state if the block's lanes do; returns the lanes whose episode ended.
+fn finish_block<const W: usize>(
+    shared: &Shared,
+    s: &mut Slots<'_>,
+    step: &BlockStep<W>,
+    totals: &BlockTotals<W>,
+    observation: &ObservationLanes<W>,
+    resident: Option<&EpisodeLanes<W>>,
+) -> Mask<W> {
     let mut ended = Mask::<W>::splat(false);
-    for l in 0..n {
-        if alive.0[l] {
-            let i = start + l;
-            finish_step(shared, s, i, &totals.lane(l), &observation, l, resident);
-            ended.0[l] = s.out.terminated[i] || s.out.truncated[i];
-        }
+    for l in step.stepped() {
+        let i = step.start + l;
+        finish_step(shared, s, i, &totals.lane(l), observation, l, resident);
+        ended.0[l] = s.out.terminated[i] || s.out.truncated[i];
     }
-    // An episode that ended has reset (SAME_STEP) or resets before its
-    // environment steps again, so kept lanes are dropped; the other
-    // episodes' state goes back now, as does that of lanes of this step alone.
-    let dropped = match kept {
-        Some(kept) if ended.any() => kept.take(),
-        Some(_) => None,
-        None => temporary,
-    };
-    if let Some(lanes) = dropped {
-        for l in (0..n).filter(|&l| alive.0[l] && !ended.0[l]) {
-            let i = start + l;
-            lanes.write_back(l, &mut s.lanes[i], &mut s.metrics[i]);
-        }
-    }
+    ended
 }
 
 /// What the ticks of a block's agent step read and write.
@@ -318,17 +467,18 @@ struct BlockRun<'a, const W: usize> {
     /// to in place; a narrower block gathers its own from `metrics` and
     /// scatters them back.
     sums: Option<&'a mut MetricsLanes<W>>,
-    /// Where kept lanes hold their next tick's reference and command
-    /// ([`Ahead`]): the first tick uses them if there are any, and the step
-    /// puts its observation's there; none for lanes of one step alone and
-    /// in the gain-scheduling modes.
-    ahead: Option<&'a mut Option<Ahead<W>>>,
+    /// The first tick's reference and command ([`Ahead`]), if `use_ahead`;
+    /// the step writes its observation's there, for the next step's first.
+    ahead: &'a mut Ahead<W>,
+    use_ahead: bool,
+    /// Where the step writes its observation features.
+    observation: &'a mut ObservationLanes<W>,
     rngs: &'a mut [ScenarioRng],
     metrics: &'a mut [MetricsAccumulator],
     /// Lanes still in their episode.
     alive: Mask<W>,
     block: &'a mut Block<W>,
-    totals: BlockTotals<W>,
+    totals: &'a mut BlockTotals<W>,
 }
 
 /// The copies of [`Frames::run_generic`] compiled for each instruction set of
@@ -340,19 +490,19 @@ struct BlockRun<'a, const W: usize> {
 #[cfg(target_arch = "x86_64")]
 #[allow(non_snake_case)]
 mod compiled {
-    use super::{BlockRun, Frames, ObservationLanes, ScenarioLanes};
+    use super::{BlockRun, Frames, ScenarioLanes};
 
     macro_rules! modules {
         ([] $($name:ident => [$($feature:tt),*];)*) => {$(
             pub(super) mod $name {
-                use super::{BlockRun, Frames, ObservationLanes, ScenarioLanes};
+                use super::{BlockRun, Frames, ScenarioLanes};
 
                 hydroarm_numerics::with_features!([$($feature),*]
                     pub(in super::super) fn run<const L: usize>(
                         f: &Frames<'_, L>,
                         run: &mut BlockRun<'_, L>,
                         lanes: &mut ScenarioLanes<L>,
-                    ) -> ObservationLanes<L> {
+                    ) {
                         f.run_generic(&f.shared.settings, run, lanes)
                     }
                 );
@@ -374,13 +524,14 @@ struct Frames<'a, const W: usize> {
 impl<const W: usize> Frames<'_, W> {
     /// Runs the ticks with the fastest instruction set allowed: a copy of
     /// [`Frames::run_generic`] compiled for each instruction set of
-    /// [`hydroarm_numerics::instruction_sets!`], or the baseline one; returns
-    /// the observation features of the lanes that stepped, at their new state.
+    /// [`hydroarm_numerics::instruction_sets!`], or the baseline one; writes
+    /// the observation features of the lanes that stepped, at their new
+    /// state, into `run`'s.
     ///
     /// The scenarios' lanes are an argument of their own, not a field of
     /// `run`: the compiler then knows that no other reference reaches them
     /// (as it would of a local copy) and keeps them in registers where it can.
-    fn run(&self, run: &mut BlockRun<'_, W>, lanes: &mut ScenarioLanes<W>) -> ObservationLanes<W> {
+    fn run(&self, run: &mut BlockRun<'_, W>, lanes: &mut ScenarioLanes<W>) {
         let settings = &self.shared.settings;
         if W == 1 {
             // A single lane is scalar code: wider registers do not help it.
@@ -416,11 +567,13 @@ impl<const W: usize> Frames<'_, W> {
         settings: &LoopSettings,
         run: &mut BlockRun<'_, W>,
         lanes: &mut ScenarioLanes<W>,
-    ) -> ObservationLanes<W> {
+    ) {
         let BlockRun {
             scenarios,
             sums,
             ahead,
+            use_ahead,
+            observation,
             rngs,
             metrics,
             alive,
@@ -443,7 +596,6 @@ impl<const W: usize> Frames<'_, W> {
         };
         let mut pending = MetricsLanes::<W>::pending(metrics);
         let mut record = BlockRecord::default();
-        let first = ahead.as_deref().and_then(Option::as_ref);
         for k in 0..shared.config.frame_skip {
             if !alive.any() {
                 break;
@@ -460,7 +612,7 @@ impl<const W: usize> Frames<'_, W> {
                 alive,
                 block,
                 &mut record,
-                first.filter(|_| k == 0),
+                (k == 0 && *use_ahead).then_some(&**ahead),
             );
             let sample = record.samples();
             acc.add(&sample, dt, &shared.recovery, alive, &mut pending, metrics);
@@ -492,7 +644,8 @@ impl<const W: usize> Frames<'_, W> {
         if W != BLOCK {
             acc.scatter(metrics);
         }
-        let (observation, next) = ObservationLanes::new(
+        observation.write(
+            ahead,
             shared,
             self.gains,
             block,
@@ -500,11 +653,5 @@ impl<const W: usize> Frames<'_, W> {
             &mut lanes.reference,
             stepped,
         );
-        // A lane that did not step (it only reset) has no observation here,
-        // so its next tick has nothing computed ahead.
-        if let Some(ahead) = ahead {
-            **ahead = stepped.all().then_some(next);
-        }
-        observation
     }
 }

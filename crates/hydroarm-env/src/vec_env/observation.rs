@@ -103,29 +103,47 @@ pub(super) struct ObservationLanes<const L: usize> {
 }
 
 impl<const L: usize> ObservationLanes<L> {
-    /// The observation features of the lanes of `block` (those outside
-    /// `alive` are not used), lane `l` with `scenarios[l]`, its reference
-    /// sampled by `reference`, and lane `l` of `gains`: one call of the
-    /// baseline's command (what the controller commands at the next tick
-    /// before any action) for the whole block. The reference and the command
-    /// are also those of the block's next tick, and are returned for it.
+    /// Zeros, for [`ObservationLanes::write`] to overwrite.
+    pub(super) fn zeros() -> Self {
+        Self {
+            features: [[[0.0; L]; 2]; LANE_FEATURES],
+            finite: Mask::splat(false),
+            finite_privileged: Mask::splat(false),
+            t: Lanes::splat(0.0),
+            theta: [Lanes::splat(0.0); 2],
+            theta_dot: [Lanes::splat(0.0); 2],
+            theta_d: [Lanes::splat(0.0); 2],
+        }
+    }
+
+    /// Writes the observation features of the lanes of `block` (those
+    /// outside `alive` are not used), lane `l` with `scenarios[l]`, its
+    /// reference sampled by `reference`, and lane `l` of `gains`: one call
+    /// of the baseline's command (what the controller commands at the next
+    /// tick before any action) for the whole block. The reference and the
+    /// command are also those of the block's next tick, and are written
+    /// into `ahead` for it. Both are written in place: they are kilobytes
+    /// of lanes, which a returned value would copy.
     #[inline(always)]
-    pub(super) fn new(
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn write(
+        &mut self,
+        ahead: &mut Ahead<L>,
         shared: &Shared,
         gains: &GainLanes<L>,
         block: &Block<L>,
         scenarios: &[Scenario],
         reference: &mut ReferenceLanes<L>,
         alive: Mask<L>,
-    ) -> (Self, Ahead<L>) {
+    ) {
         let o = &shared.config.observation;
         let dt = shared.settings.dt_ctrl;
         let t = Lanes::from_fn(|l| block.tick[l] as f64 * dt);
-        let mut r = [[Lanes::<L>::splat(0.0); 2]; 3];
-        reference.sample(scenarios, t, alive, &mut r);
-        let command = shared
+        reference.sample(scenarios, t, alive, &mut ahead.reference);
+        let r = &ahead.reference;
+        ahead.command = shared
             .baseline
-            .command_lanes(gains, &block.xhat, &block.y, &r);
+            .command_lanes(gains, &block.xhat, &block.y, r);
         let (xhat, y, state) = (&block.xhat, &block.y, &block.state);
         let mut features = [[Lanes::<L>::splat(0.0); 2]; LANE_FEATURES];
         for j in 0..2 {
@@ -137,13 +155,12 @@ impl<const L: usize> ObservationLanes<L> {
             features[6][j] = r[1][j] / o.velocity_scale;
             features[7][j] = r[2][j] / o.acceleration_scale;
             features[8][j] = xhat.xhat3[j] / o.disturbance_scale;
-            features[9][j] = command.tau_w[j] / shared.phi;
+            features[9][j] = ahead.command.tau_w[j] / shared.phi;
             features[10][j] = state.theta[j] / o.angle_scale;
             features[11][j] = state.theta_dot[j] / o.velocity_scale;
         }
         let (mut finite, mut finite_privileged) = (Mask::splat(true), Mask::splat(true));
-        let mut written = [[[0.0; L]; 2]; LANE_FEATURES];
-        for (k, (written, features)) in written.iter_mut().zip(&features).enumerate() {
+        for (k, (written, features)) in self.features.iter_mut().zip(&features).enumerate() {
             for (written, &x) in written.iter_mut().zip(features) {
                 let ok = x.is_finite();
                 if k < HEAD_FEATURES {
@@ -154,37 +171,29 @@ impl<const L: usize> ObservationLanes<L> {
                 *written = to_f32_lanes(x, ok);
             }
         }
-        let lanes = Self {
-            features: written,
-            finite,
-            finite_privileged,
-            t,
-            theta: state.theta,
-            theta_dot: state.theta_dot,
-            theta_d: r[0],
-        };
-        (
-            lanes,
-            Ahead {
-                reference: r,
-                command,
-            },
-        )
+        self.finite = finite;
+        self.finite_privileged = finite_privileged;
+        self.t = t;
+        self.theta = state.theta;
+        self.theta_dot = state.theta_dot;
+        self.theta_d = r[0];
     }
 
     /// Environment `i`'s, computed for it alone (the same lane arithmetic as
     /// a block's, so the same bits).
     pub(super) fn of(shared: &Shared, s: &Slots<'_>, i: usize) -> ObservationLanes<1> {
         let scenarios = std::slice::from_ref(&s.scenarios[i]);
-        ObservationLanes::new(
+        let mut lanes = ObservationLanes::zeros();
+        lanes.write(
+            &mut Ahead::default(),
             shared,
             &GainLanes::<1>::splat(&s.active[i]),
             &Block::<1>::gather(std::slice::from_ref(&s.lanes[i])),
             scenarios,
             &mut ReferenceLanes::new(scenarios),
             Mask::splat(true),
-        )
-        .0
+        );
+        lanes
     }
 }
 
