@@ -68,12 +68,13 @@ pub(super) fn finish_step<const L: usize>(
     let power = (power[0] + power[1]) / n;
     s.step_error[i] = [measured_e[0] / n, measured_e[1] / n];
     let a = &s.actions[dim * i..dim * (i + 1)];
-    let prev = &mut s.prev_action[i];
-    let action_rate = a
-        .iter()
-        .zip(prev.iter())
-        .fold(0.0, |sum, (a, p)| sum + (a - p).powi(2));
-    prev.copy_from_slice(a);
+    // The rate and the copy in one pass: a copy of its own, of a length
+    // known only at run time, would be a call of `memcpy` for two values.
+    let mut action_rate = 0.0;
+    for (p, &a) in s.prev_action[i].iter_mut().zip(a) {
+        action_rate += (a - *p).powi(2);
+        *p = a;
+    }
     let w = &config.reward;
     s.out.rewards[i] =
         -tracking / w.e_scale - w.w_u * torque - w.w_da * action_rate - w.w_p * power;

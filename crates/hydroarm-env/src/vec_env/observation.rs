@@ -207,12 +207,16 @@ struct Row<'a> {
 }
 
 impl Row<'_> {
-    /// Lane `l` of `features`, written as they are (finite, in `f32`'s range).
+    /// Lane `l` of `features`, written as they are (finite, in `f32`'s
+    /// range): the row's bounds checked once, each value then a load and a
+    /// store at offsets known where `features` has a constant length.
     fn lane<const L: usize>(&mut self, features: &[[[f32; L]; 2]], l: usize) {
-        for x in features.iter().flatten() {
-            self.buf[self.k] = x[l];
-            self.k += 1;
+        let end = self.k + 2 * features.len();
+        for (out, x) in self.buf[self.k..end].chunks_exact_mut(2).zip(features) {
+            out[0] = x[0][l];
+            out[1] = x[1][l];
         }
+        self.k = end;
     }
 
     /// `x`, clamped into `f32`'s range, or 0 if it is not finite.
