@@ -71,6 +71,8 @@ impl<const W: usize> BlockTotals<W> {
 /// each step from its action), and the scenario lanes leave each agent step
 /// equal to the scenarios they sample, so a step from lanes kept since the
 /// last gives the bits of one from lanes built afresh (docs/model.md §6.1).
+/// Each step also writes its outputs here in place: the observation lanes,
+/// and the reference and command its next tick starts from.
 ///
 /// While a block's lanes exist, its closed loops and sums are the
 /// episodes', and the environments' own [`Lane`]s and
