@@ -8,7 +8,7 @@ use hydroarm_env::{
     evaluate, Autoreset, Buffers, Control, Divergence, EnvConfig, EvaluateConfig, InstructionSet,
     Randomization, VecEnv,
 };
-use hydroarm_scenario::{CurrentConfig, DisturbanceConfig};
+use hydroarm_scenario::{CurrentConfig, DisturbanceConfig, NoiseGenerator};
 
 fn rollout(config: &EnvConfig, n: usize, steps: usize, seed: u64) -> Vec<(Vec<f32>, Vec<f64>)> {
     let mut env = VecEnv::new(config.clone(), n).unwrap();
@@ -48,15 +48,28 @@ fn varied(control: Control) -> EnvConfig {
     }
 }
 
+/// `config` with its Ornstein–Uhlenbeck noise drawn from `generator`.
+fn with_noise(mut config: EnvConfig, generator: NoiseGenerator) -> EnvConfig {
+    config.disturbance.set_noise_generator(generator);
+    config
+}
+
+/// The noise generators, and the controls of [`varied`] to run each with.
+const NOISES: [(NoiseGenerator, Control); 3] = [
+    (NoiseGenerator::Chacha8, Control::Direct),
+    (NoiseGenerator::Chacha8, Control::Residual),
+    (NoiseGenerator::Splitmix, Control::Residual),
+];
+
 #[test]
 fn thread_count_does_not_change_a_bit() {
     // 34 environments: two blocks of 16 and two single lanes, split unevenly.
-    for control in [Control::Direct, Control::Residual] {
+    for (generator, control) in NOISES {
         let run = |num_threads| {
             rollout(
                 &EnvConfig {
                     num_threads,
-                    ..varied(control)
+                    ..with_noise(varied(control), generator)
                 },
                 34,
                 25,
@@ -70,6 +83,14 @@ fn thread_count_does_not_change_a_bit() {
 }
 
 #[test]
+fn the_noise_generator_is_the_configurations() {
+    // The same seeds give other rollouts with the other generator.
+    let [chacha, splitmix] = [NoiseGenerator::Chacha8, NoiseGenerator::Splitmix]
+        .map(|generator| rollout(&with_noise(varied(Control::Residual), generator), 3, 10, 2));
+    assert_ne!(chacha, splitmix);
+}
+
+#[test]
 fn every_instruction_set_gives_the_same_bits() {
     // 26 environments: a block of 16, a block of 8 and two single lanes.
     let supported: Vec<InstructionSet> = InstructionSet::ALL
@@ -77,12 +98,12 @@ fn every_instruction_set_gives_the_same_bits() {
         .filter(|isa| isa.is_supported())
         .collect();
     assert!(supported.contains(&InstructionSet::Baseline));
-    for control in [Control::Direct, Control::Residual] {
+    for (generator, control) in NOISES {
         let run = |instruction_set| {
             rollout(
                 &EnvConfig {
                     instruction_set,
-                    ..varied(control)
+                    ..with_noise(varied(control), generator)
                 },
                 26,
                 25,
@@ -91,7 +112,7 @@ fn every_instruction_set_gives_the_same_bits() {
         };
         let reference = run(InstructionSet::Baseline);
         for &isa in &supported {
-            assert_eq!(reference, run(isa), "{isa:?}");
+            assert_eq!(reference, run(isa), "{isa:?} {generator:?}");
         }
     }
     for isa in InstructionSet::ALL {
@@ -451,11 +472,13 @@ fn same_step_autoreset_keeps_the_final_observation() {
 fn full_blocks_step_each_environment_as_it_steps_alone() {
     // Two full blocks; one and a padded block of 13, whose lanes are not kept.
     for n in [32, 29] {
-        blocks_step_each_environment_as_it_steps_alone(n);
+        for generator in [NoiseGenerator::Chacha8, NoiseGenerator::Splitmix] {
+            blocks_step_each_environment_as_it_steps_alone(n, generator);
+        }
     }
 }
 
-fn blocks_step_each_environment_as_it_steps_alone(n: usize) {
+fn blocks_step_each_environment_as_it_steps_alone(n: usize, generator: NoiseGenerator) {
     let (staggered, restored) = ([2, 17, 30], 5);
     let actions =
         |k: usize, i: usize| [0, 1].map(|c| ((k * 7 + (2 * i + c) * 3) as f64 * 0.37).sin() * 0.3);
@@ -469,7 +492,7 @@ fn blocks_step_each_environment_as_it_steps_alone(n: usize) {
             // Seven agent steps per episode.
             duration: 7.0 * 5.0 * EnvConfig::default().dt_ctrl,
             frame_skip: 5,
-            ..varied(Control::Residual)
+            ..with_noise(varied(Control::Residual), generator)
         };
         // What a run shows of environment `i` after each step, and its
         // complete state (the running episode's metric sums among it).
@@ -558,7 +581,7 @@ fn blocks_step_each_environment_as_it_steps_alone(n: usize) {
             for (k, views) in alone.iter().enumerate() {
                 assert_eq!(
                     batch_views[k][i], views[0],
-                    "{autoreset:?}, {n} environments: env {i} step {k}"
+                    "{autoreset:?}, {generator:?}, {n} environments: env {i} step {k}"
                 );
             }
         }
@@ -766,6 +789,12 @@ fn continue_env(
 
 #[test]
 fn a_restored_snapshot_continues_bit_for_bit_in_any_batch() {
+    for generator in [NoiseGenerator::Chacha8, NoiseGenerator::Splitmix] {
+        restored_snapshot_continues_bit_for_bit(generator);
+    }
+}
+
+fn restored_snapshot_continues_bit_for_bit(generator: NoiseGenerator) {
     // Randomised plants, sensor noise, and the default random splines with
     // sines + Ornstein–Uhlenbeck + impulses: every part of the state matters.
     let config = EnvConfig {
@@ -773,7 +802,7 @@ fn a_restored_snapshot_continues_bit_for_bit_in_any_batch() {
         // 50 agent steps per episode.
         duration: 50.0 * 10.0 * EnvConfig::default().dt_ctrl,
         frame_skip: 10,
-        ..varied(Control::Residual)
+        ..with_noise(varied(Control::Residual), generator)
     };
     let mut env = VecEnv::new(config.clone(), 3).unwrap();
     let mut buf = Buffers::for_env(&env);

@@ -19,7 +19,7 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::disturbance::{OrnsteinUhlenbeck, OrnsteinUhlenbeckConfig, SinesConfig};
+use crate::disturbance::{NoiseGenerator, OrnsteinUhlenbeck, OrnsteinUhlenbeckConfig, SinesConfig};
 use crate::error::{
     Fields, Lower, Result, MAX_RATE, MIN_TAU_C, PHASE_BOUND, PHASE_DOMAIN, RATE_DOMAIN,
 };
@@ -82,6 +82,17 @@ impl Default for ConstantCurrentConfig {
 }
 
 impl CurrentConfig {
+    /// Sets every Ornstein–Uhlenbeck term's generator to `generator`.
+    pub fn set_noise_generator(&mut self, generator: NoiseGenerator) {
+        match self {
+            Self::OrnsteinUhlenbeck(c) => c.generator = generator,
+            Self::Sum { terms } => terms
+                .iter_mut()
+                .for_each(|t| t.set_noise_generator(generator)),
+            _ => {}
+        }
+    }
+
     /// Whether this is still water (nothing is drawn or sampled).
     pub fn is_none(&self) -> bool {
         match self {

@@ -6,7 +6,9 @@
 //! - `ornstein_uhlenbeck`: band-limited noise `dx = −x/τc dt + σ √(2/τc) dW`,
 //!   stationary standard deviation `σ`, autocorrelation `e^{−|Δt|/τc}`,
 //!   advanced by the exact transition `x ← e^{−Δt/τc} x + σ √(1 − e^{−2Δt/τc}) ξ`
-//!   between the times it is sampled at, starting from the stationary law.
+//!   between the times it is sampled at, starting from the stationary law;
+//!   its Gaussian draws `ξ` come from the ChaCha8 ziggurat or from splitmix64
+//!   Box–Muller (`generator`, [`NoiseGenerator`]).
 //! - `impulses`: contact loads at the events of a Poisson process of
 //!   `rate`/s, each a step that persists (probability `step_probability`)
 //!   or a rectangular pulse of random duration, with random amplitude per
@@ -25,8 +27,9 @@
 //! is reproducible on its own; its realisation is a function of the seed and
 //! of the sequence of times it is sampled at.
 
+use hydroarm_numerics::Bits;
 use nalgebra::Vector2;
-use rand::RngExt;
+use rand::{Rng, RngExt};
 use rand_distr::Exp1;
 use serde::{Deserialize, Serialize};
 
@@ -34,7 +37,7 @@ use crate::error::{
     check_duration, Fields, Lower, Result, MAX_PIECES, MAX_RATE, MAX_TIME, MAX_TORQUE, MIN_TAU_C,
     PHASE_BOUND, PHASE_DOMAIN, RATE_DOMAIN, TIME_DOMAIN, TORQUE_DOMAIN,
 };
-use crate::normal::standard_normal;
+use crate::normal::{normal_pair, standard_normal};
 use crate::range::UniformRange;
 use crate::rng::{child_rng, uniform, ScenarioRng};
 use crate::sines::{SineDraw, SineOscillator, SineSum};
@@ -106,6 +109,8 @@ pub struct OrnsteinUhlenbeckConfig {
     pub sigma: [f64; 2],
     /// Correlation time (s), `> 0`: the autocorrelation is `e^{−|Δt|/tau_c}`.
     pub tau_c: f64,
+    /// The generator of the Gaussian draws.
+    pub generator: NoiseGenerator,
 }
 
 impl Default for OrnsteinUhlenbeckConfig {
@@ -113,8 +118,29 @@ impl Default for OrnsteinUhlenbeckConfig {
         Self {
             sigma: [0.5, 0.5],
             tau_c: 0.2,
+            generator: NoiseGenerator::default(),
         }
     }
+}
+
+/// The generator of an Ornstein–Uhlenbeck noise's Gaussian draws
+/// (docs/model.md §8). Both give the same law; a seed gives different
+/// draws from each. The noise's generator is seeded from the build
+/// generator in the same way for both, so the rest of a scenario (its
+/// references, impulses and other terms) is the same with either.
+/// JSON: `"chacha8"` or `"splitmix"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseGenerator {
+    /// `rand_distr`'s ziggurat on a ChaCha8 stream of the noise's own: the
+    /// draws of every earlier version. A block of environments draws lane
+    /// after lane.
+    #[default]
+    Chacha8,
+    /// The Box–Muller transform of splitmix64 outputs, from a 64-bit state
+    /// of the noise's own: a block of environments draws in vector
+    /// registers at once, with the same bits on every instruction set.
+    Splitmix,
 }
 
 /// Contact loads at the events of a Poisson process.
@@ -172,6 +198,17 @@ impl Default for BiasConfig {
 }
 
 impl DisturbanceConfig {
+    /// Sets every Ornstein–Uhlenbeck term's generator to `generator`.
+    pub fn set_noise_generator(&mut self, generator: NoiseGenerator) {
+        match self {
+            Self::OrnsteinUhlenbeck(c) => c.generator = generator,
+            Self::Sum { terms } => terms
+                .iter_mut()
+                .for_each(|t| t.set_noise_generator(generator)),
+            _ => {}
+        }
+    }
+
     /// Checks every field; the error names the first offending field by its
     /// dotted path (`disturbance.sigma[0]`, `disturbance.terms[1].rate`) and
     /// its value.
@@ -364,33 +401,67 @@ pub struct OrnsteinUhlenbeck {
     sigma: Vector2<f64>,
     tau_c: f64,
     /// Current value.
-    x: Vector2<f64>,
+    pub(crate) x: Vector2<f64>,
     /// Time of the current value.
-    t: f64,
+    pub(crate) t: f64,
     /// Step the transition coefficients below were computed for.
-    dt: f64,
+    pub(crate) dt: f64,
     /// `e^{−dt/τc}`.
-    decay: f64,
+    pub(crate) decay: f64,
     /// `σ √(1 − e^{−2 dt/τc})` per joint.
-    diffusion: Vector2<f64>,
-    /// The noise's own generator (boxed: ChaCha8 keeps a 256-byte buffer).
-    rng: Box<ScenarioRng>,
+    pub(crate) diffusion: Vector2<f64>,
+    /// The noise's own generator.
+    pub(crate) draws: NormalDraws,
+}
+
+/// The generator of an [`OrnsteinUhlenbeck`] noise ([`NoiseGenerator`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) enum NormalDraws {
+    /// [`NoiseGenerator::Chacha8`] (boxed: ChaCha8 keeps a 256-byte buffer).
+    Chacha8(Box<ScenarioRng>),
+    /// [`NoiseGenerator::Splitmix`]: the splitmix64 state.
+    Splitmix(u64),
+}
+
+impl NormalDraws {
+    /// The generator `generator` seeded from `rng`, a generator of its own
+    /// ([`child_rng`]).
+    fn new(generator: NoiseGenerator, mut rng: ScenarioRng) -> Self {
+        match generator {
+            NoiseGenerator::Chacha8 => Self::Chacha8(Box::new(rng)),
+            NoiseGenerator::Splitmix => Self::Splitmix(rng.next_u64()),
+        }
+    }
+
+    /// The next pair of standard normal draws.
+    #[inline(always)]
+    fn pair(&mut self) -> [f64; 2] {
+        match self {
+            Self::Chacha8(rng) => [standard_normal(rng), standard_normal(rng)],
+            Self::Splitmix(state) => {
+                let (xi, next) = normal_pair(Bits([*state]));
+                *state = next.0[0];
+                [xi[0].0[0], xi[1].0[0]]
+            }
+        }
+    }
 }
 
 impl OrnsteinUhlenbeck {
-    /// Starts at time 0 from the stationary law `N(0, σ²)`.
-    pub(crate) fn new(c: &OrnsteinUhlenbeckConfig, mut rng: ScenarioRng) -> Self {
+    /// Starts at time 0 from the stationary law `N(0, σ²)`, drawing from
+    /// `rng` (of its own) with `c.generator`.
+    pub(crate) fn new(c: &OrnsteinUhlenbeckConfig, rng: ScenarioRng) -> Self {
         let sigma = Vector2::from(c.sigma);
-        let xi: [f64; 2] = [standard_normal(&mut rng), standard_normal(&mut rng)];
+        let mut draws = NormalDraws::new(c.generator, rng);
         Self {
             sigma,
             tau_c: c.tau_c,
-            x: sigma.component_mul(&Vector2::from(xi)),
+            x: sigma.component_mul(&Vector2::from(draws.pair())),
             t: 0.0,
             dt: f64::NAN,
             decay: 0.0,
             diffusion: Vector2::zeros(),
-            rng: Box::new(rng),
+            draws,
         }
     }
 
@@ -409,10 +480,7 @@ impl OrnsteinUhlenbeck {
             self.decay = (-dt / self.tau_c).exp();
             self.diffusion = self.sigma * (-(-2.0 * dt / self.tau_c).exp_m1()).sqrt();
         }
-        let xi: [f64; 2] = [
-            standard_normal(&mut self.rng),
-            standard_normal(&mut self.rng),
-        ];
+        let xi = self.draws.pair();
         self.x = self.x * self.decay + self.diffusion.component_mul(&Vector2::from(xi));
         self.t = t;
         self.x
@@ -711,45 +779,132 @@ mod tests {
         }
     }
 
+    const GENERATORS: [NoiseGenerator; 2] = [NoiseGenerator::Chacha8, NoiseGenerator::Splitmix];
+
     #[test]
     fn ou_statistics() {
         let (sigma, tau_c, dt) = ([0.8, 2.0], 0.05, 0.005);
-        let cfg = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig { sigma, tau_c });
-        let n = 400_000; // 40 000 correlation times
-        let xs = run(&cfg, 17, n, dt);
-        let lag = (tau_c / dt).round() as usize;
-        for j in 0..2 {
-            let mean = xs.iter().map(|x| x[j]).sum::<f64>() / n as f64;
-            let var = xs.iter().map(|x| (x[j] - mean).powi(2)).sum::<f64>() / n as f64;
-            let std = var.sqrt();
-            assert!((std / sigma[j] - 1.0).abs() < 0.03, "joint {j}: std {std}");
-            assert!(mean.abs() < 0.05 * sigma[j], "joint {j}: mean {mean}");
-            let cov = (0..n - lag)
-                .map(|i| (xs[i][j] - mean) * (xs[i + lag][j] - mean))
-                .sum::<f64>()
-                / (n - lag) as f64;
-            let rho = cov / var;
-            assert!((rho - (-1.0f64).exp()).abs() < 0.02, "joint {j}: rho {rho}");
+        for generator in GENERATORS {
+            let cfg = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                sigma,
+                tau_c,
+                generator,
+            });
+            let n = 400_000; // 40 000 correlation times
+            let xs = run(&cfg, 17, n, dt);
+            let lag = (tau_c / dt).round() as usize;
+            for j in 0..2 {
+                let mean = xs.iter().map(|x| x[j]).sum::<f64>() / n as f64;
+                let var = xs.iter().map(|x| (x[j] - mean).powi(2)).sum::<f64>() / n as f64;
+                let std = var.sqrt();
+                assert!(
+                    (std / sigma[j] - 1.0).abs() < 0.03,
+                    "{generator:?} {j}: std {std}"
+                );
+                assert!(
+                    mean.abs() < 0.05 * sigma[j],
+                    "{generator:?} {j}: mean {mean}"
+                );
+                let cov = (0..n - lag)
+                    .map(|i| (xs[i][j] - mean) * (xs[i + lag][j] - mean))
+                    .sum::<f64>()
+                    / (n - lag) as f64;
+                let rho = cov / var;
+                let want = (-1.0f64).exp();
+                assert!((rho - want).abs() < 0.02, "{generator:?} {j}: rho {rho}");
+            }
+            // Independent of the sampling grid in law: a coarser grid, same std.
+            let coarse = run(&cfg, 18, 100_000, 0.02);
+            let std = (coarse.iter().map(|x| x[1] * x[1]).sum::<f64>() / 1e5).sqrt();
+            assert!(
+                (std / sigma[1] - 1.0).abs() < 0.04,
+                "{generator:?}: coarse std {std}"
+            );
         }
-        // Independent of the sampling grid in law: a coarser grid, same std.
-        let coarse = run(&cfg, 18, 100_000, 0.02);
-        let std = (coarse.iter().map(|x| x[1] * x[1]).sum::<f64>() / 1e5).sqrt();
-        assert!((std / sigma[1] - 1.0).abs() < 0.04, "coarse std {std}");
     }
 
     #[test]
     fn ou_starts_stationary() {
         // The value at t = 0 across seeds has std sigma.
-        let cfg = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
-            sigma: [1.5, 0.0],
-            tau_c: 1.0,
-        });
-        let x0: Vec<Vector2<f64>> = (0..4000)
-            .map(|s| cfg.build(1.0, &mut stream_rng(s, 0)).unwrap().sample(0.0))
-            .collect();
-        let std = (x0.iter().map(|x| x[0] * x[0]).sum::<f64>() / 4000.0).sqrt();
-        assert!((std / 1.5 - 1.0).abs() < 0.05, "{std}");
-        assert!(x0.iter().all(|x| x[1] == 0.0));
+        for generator in GENERATORS {
+            let cfg = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                sigma: [1.5, 0.0],
+                tau_c: 1.0,
+                generator,
+            });
+            let x0: Vec<Vector2<f64>> = (0..4000)
+                .map(|s| cfg.build(1.0, &mut stream_rng(s, 0)).unwrap().sample(0.0))
+                .collect();
+            let std = (x0.iter().map(|x| x[0] * x[0]).sum::<f64>() / 4000.0).sqrt();
+            assert!((std / 1.5 - 1.0).abs() < 0.05, "{generator:?}: {std}");
+            assert!(x0.iter().all(|x| x[1] == 0.0));
+        }
+    }
+
+    #[test]
+    fn the_generators_differ_only_in_the_noise() {
+        // The same seed: other draws of the noise, the same impulses after it.
+        let build = |generator| {
+            let cfg = DisturbanceConfig::Sum {
+                terms: vec![
+                    DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                        generator,
+                        ..Default::default()
+                    }),
+                    DisturbanceConfig::Impulses(ImpulsesConfig {
+                        rate: 2.0,
+                        ..Default::default()
+                    }),
+                ],
+            };
+            cfg.build(10.0, &mut stream_rng(5, 1)).unwrap()
+        };
+        let (mut chacha, mut splitmix) = (
+            build(NoiseGenerator::Chacha8),
+            build(NoiseGenerator::Splitmix),
+        );
+        let terms = |d: &mut Disturbance| match d {
+            Disturbance::Sum(terms) => (0..200)
+                .map(|k| {
+                    let t = 0.05 * k as f64;
+                    (terms[0].sample(t), terms[1].sample(t))
+                })
+                .collect::<Vec<_>>(),
+            _ => unreachable!("a sum"),
+        };
+        let (a, b) = (terms(&mut chacha), terms(&mut splitmix));
+        assert!(
+            a.iter().zip(&b).all(|(a, b)| a.0 != b.0),
+            "the noise differs"
+        );
+        assert!(
+            a.iter().zip(&b).all(|(a, b)| a.1 == b.1),
+            "the impulses do not"
+        );
+        assert!(
+            a.iter().any(|a| a.1 != Vector2::zeros()),
+            "impulses were drawn"
+        );
+    }
+
+    #[test]
+    fn generators_parse_and_default_to_chacha8() {
+        let parse = |text: &str| serde_json::from_str::<DisturbanceConfig>(text);
+        let ou = |generator| {
+            DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+                generator,
+                ..Default::default()
+            })
+        };
+        let kind = r#""kind": "ornstein_uhlenbeck""#;
+        assert_eq!(
+            parse(&format!("{{{kind}}}")).unwrap(),
+            ou(NoiseGenerator::Chacha8)
+        );
+        let splitmix = format!(r#"{{{kind}, "generator": "splitmix"}}"#);
+        assert_eq!(parse(&splitmix).unwrap(), ou(NoiseGenerator::Splitmix));
+        let wrong = parse(&format!(r#"{{{kind}, "generator": "mt19937"}}"#)).unwrap_err();
+        assert!(wrong.to_string().contains("mt19937"), "{wrong}");
     }
 
     #[test]

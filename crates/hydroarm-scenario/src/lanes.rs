@@ -5,9 +5,10 @@
 //! leaves the piece it holds. [`QuinticSpline::sample`] is the block of one,
 //! so a lane gives the same bits as the scalar sample.
 
-use hydroarm_numerics::{Lanes, Mask, Pair};
+use hydroarm_numerics::{Bits, Lanes, Mask, Pair};
 
-use crate::disturbance::{Disturbance, Impulses, OrnsteinUhlenbeck};
+use crate::disturbance::{Disturbance, Impulses, NormalDraws, OrnsteinUhlenbeck};
+use crate::normal::normal_pair;
 use crate::quintic::QuinticSpline;
 use crate::reference::Reference;
 use crate::scenario::Scenario;
@@ -317,6 +318,121 @@ impl<const L: usize> SineLanes<L> {
     }
 }
 
+/// The Ornstein–Uhlenbeck terms of `L` disturbances, one per lane, each
+/// drawing from splitmix64 ([`NoiseGenerator::Splitmix`]): their values,
+/// times, transition coefficients and generator states, so that a tick at
+/// each lane's step since its last sample is one transition of the lanes,
+/// with the pairs of every lane drawn at once ([`normal_pair`]). A lane
+/// whose tick is not (its first, a change of step) samples its own noise
+/// and is loaded from it again, and so is a lane whose noise has been
+/// sampled since it was loaded (the RK4 stage times of a continuous
+/// disturbance); every lane's noise is kept up to date at each tick.
+///
+/// [`NoiseGenerator::Splitmix`]: crate::NoiseGenerator::Splitmix
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct NoiseLanes<const L: usize> {
+    x: Pair<L>,
+    t: Lanes<L>,
+    dt: Lanes<L>,
+    decay: Lanes<L>,
+    diffusion: Pair<L>,
+    state: Bits<L>,
+}
+
+impl<const L: usize> NoiseLanes<L> {
+    /// The lanes of `noises`, lane `l` the `l`-th (at most `L`); none unless
+    /// every one draws from splitmix64.
+    fn new<'a>(noises: impl Iterator<Item = &'a OrnsteinUhlenbeck> + Clone) -> Option<Self> {
+        if !noises
+            .clone()
+            .all(|n| matches!(n.draws, NormalDraws::Splitmix(_)))
+        {
+            return None;
+        }
+        let zero = Lanes::splat(0.0);
+        let mut lanes = Self {
+            x: [zero; 2],
+            t: zero,
+            dt: zero,
+            decay: zero,
+            diffusion: [zero; 2],
+            state: Bits::splat(0),
+        };
+        for (l, n) in noises.enumerate().take(L) {
+            lanes.load(l, n);
+        }
+        Some(lanes)
+    }
+
+    /// Lane `l` from `n`.
+    #[inline(always)]
+    fn load(&mut self, l: usize, n: &OrnsteinUhlenbeck) {
+        for j in 0..2 {
+            self.x[j].0[l] = n.x[j];
+            self.diffusion[j].0[l] = n.diffusion[j];
+        }
+        self.t.0[l] = n.t;
+        self.dt.0[l] = n.dt;
+        self.decay.0[l] = n.decay;
+        if let NormalDraws::Splitmix(state) = n.draws {
+            self.state.0[l] = state;
+        }
+    }
+
+    /// Whether lane `l` holds `n` as it is.
+    #[inline(always)]
+    fn holds(&self, l: usize, n: &OrnsteinUhlenbeck) -> bool {
+        n.t == self.t.0[l] && matches!(n.draws, NormalDraws::Splitmix(s) if s == self.state.0[l])
+    }
+
+    /// The values at `t` of the lanes of `on`, each lane's noise advanced to
+    /// them (the bits of [`OrnsteinUhlenbeck::sample`]); lane `l`'s is term
+    /// `i` of `scenarios[l]`'s disturbance.
+    #[inline(always)]
+    fn sample(
+        &mut self,
+        scenarios: &mut [Scenario],
+        i: usize,
+        t: Lanes<L>,
+        on: Mask<L>,
+    ) -> Pair<L> {
+        // The transition of `OrnsteinUhlenbeck::sample` at an unchanged step,
+        // for every lane; the lanes it does not hold for take their own below.
+        let dt = t - self.t;
+        let same_step = t.gt(self.t) & (dt - self.dt).abs().le(self.dt * 1e-9);
+        let (xi, next) = normal_pair(self.state);
+        let x = [
+            self.x[0] * self.decay + self.diffusion[0] * xi[0],
+            self.x[1] * self.decay + self.diffusion[1] * xi[1],
+        ];
+        let mut out = x;
+        for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
+            if !on.0[l] {
+                continue;
+            }
+            let Some(n) = noise_mut(&mut terms_mut(&mut scenario.disturbance)[i]) else {
+                continue;
+            };
+            if same_step.0[l] && self.holds(l, n) {
+                n.x = nalgebra::Vector2::new(x[0].0[l], x[1].0[l]);
+                n.t = t.0[l];
+                n.draws = NormalDraws::Splitmix(next.0[l]);
+                for j in 0..2 {
+                    self.x[j].0[l] = x[j].0[l];
+                }
+                self.t.0[l] = t.0[l];
+                self.state.0[l] = next.0[l];
+            } else {
+                let v = n.sample(t.0[l]);
+                out[0].0[l] = v[0];
+                out[1].0[l] = v[1];
+                self.load(l, n);
+            }
+        }
+        out
+    }
+}
+
 /// The terms of `disturbance` if it is a sum, else none.
 fn terms(disturbance: &Disturbance) -> &[Disturbance] {
     match disturbance {
@@ -350,6 +466,14 @@ fn oscillator_mut(term: &mut Disturbance) -> Option<&mut SineOscillator> {
 }
 
 /// The Ornstein–Uhlenbeck noise of `term`, if it is one.
+fn noise(term: &Disturbance) -> Option<&OrnsteinUhlenbeck> {
+    match term {
+        Disturbance::OrnsteinUhlenbeck(n) => Some(n),
+        _ => None,
+    }
+}
+
+/// As [`noise`], mutably.
 fn noise_mut(term: &mut Disturbance) -> Option<&mut OrnsteinUhlenbeck> {
     match term {
         Disturbance::OrnsteinUhlenbeck(n) => Some(n),
@@ -382,8 +506,9 @@ pub struct DisturbanceLanes<const L: usize> {
     impulses: Option<(usize, HoldLanes<L>)>,
     /// The first term that is a sine oscillator in every lane, with its lanes.
     sines: Option<(usize, SineLanes<L>)>,
-    /// The first term that is Ornstein–Uhlenbeck noise in every lane.
-    noise: Option<usize>,
+    /// The first term that is Ornstein–Uhlenbeck noise in every lane, with
+    /// its lanes if every lane's draws from splitmix64.
+    noise: Option<(usize, Option<NoiseLanes<L>>)>,
     /// Whether a lane's disturbance has impulse events: without, no lane has
     /// onsets to count.
     events: bool,
@@ -423,11 +548,18 @@ impl<const L: usize> DisturbanceLanes<L> {
             )
             .map(|o| (k, o))
         });
-        let noise = (0..n).find(|&k| {
-            lanes
-                .iter()
-                .all(|s| matches!(terms(&s.disturbance)[k], Disturbance::OrnsteinUhlenbeck(_)))
-        });
+        let noise = (0..n)
+            .find(|&k| {
+                lanes
+                    .iter()
+                    .all(|s| matches!(terms(&s.disturbance)[k], Disturbance::OrnsteinUhlenbeck(_)))
+            })
+            .map(|k| {
+                let noises = lanes
+                    .iter()
+                    .filter_map(move |s| noise(&terms(&s.disturbance)[k]));
+                (k, NoiseLanes::new(noises))
+            });
         Self {
             terms: n,
             impulses,
@@ -499,7 +631,12 @@ impl<const L: usize> DisturbanceLanes<L> {
                 sum = [sum[0] + x[0], sum[1] + x[1]];
                 continue;
             }
-            if self.noise == Some(i) {
+            if let Some((_, Some(lanes))) = self.noise.as_mut().filter(|(k, _)| *k == i) {
+                let x = lanes.sample(scenarios, i, t, on);
+                sum = [sum[0] + x[0], sum[1] + x[1]];
+                continue;
+            }
+            if self.noise.is_some_and(|(k, _)| k == i) {
                 for (l, scenario) in scenarios.iter_mut().enumerate().take(L) {
                     if let Some(noise) = noise_mut(&mut terms_mut(&mut scenario.disturbance)[i]) {
                         if on.0[l] {
@@ -597,7 +734,8 @@ impl<const L: usize> ScenarioLanes<L> {
 mod tests {
     use super::*;
     use crate::disturbance::{
-        BiasConfig, DisturbanceConfig, ImpulsesConfig, OrnsteinUhlenbeckConfig, SinesConfig,
+        BiasConfig, DisturbanceConfig, ImpulsesConfig, NoiseGenerator, OrnsteinUhlenbeckConfig,
+        SinesConfig,
     };
     use crate::range::UniformRange;
     use crate::reference::{PointToPointConfig, RandomSplineConfig, ReferenceConfig};
@@ -734,30 +872,55 @@ mod tests {
             })
         };
         let bias = DisturbanceConfig::Bias(BiasConfig::default());
+        let splitmix = |d: &DisturbanceConfig| {
+            let mut d = d.clone();
+            d.set_noise_generator(NoiseGenerator::Splitmix);
+            d
+        };
         // (disturbance, whether the terms go in lanes, the impulse term's
-        // index, the sine term's index, the noise term's index)
+        // index, the sine term's index, the noise term's index and whether
+        // the noise goes in lanes)
         let cases = [
-            (tracking.clone(), true, Some(2), Some(0), Some(1)),
+            (splitmix(&tracking), true, Some(2), Some(0), Some((1, true))),
+            (
+                splitmix(&sum(vec![
+                    DisturbanceConfig::Paper {},
+                    ou.clone(),
+                    ou.clone(),
+                ])),
+                true,
+                None,
+                None,
+                Some((1, true)),
+            ),
+            (
+                sum(vec![ou.clone(), splitmix(&ou), dense_impulses()]),
+                true,
+                Some(2),
+                None,
+                Some((0, false)),
+            ),
+            (tracking.clone(), true, Some(2), Some(0), Some((1, false))),
             (
                 sum(vec![dense_impulses(), ou.clone(), tracking]),
                 true,
                 Some(0),
                 None,
-                Some(1),
+                Some((1, false)),
             ),
             (
                 sum(vec![ou.clone(), dense_impulses(), dense_impulses()]),
                 true,
                 Some(1),
                 None,
-                Some(0),
+                Some((0, false)),
             ),
             (
                 sum(vec![DisturbanceConfig::Paper {}, ou.clone(), ou.clone()]),
                 true,
                 None,
                 None,
-                Some(1),
+                Some((1, false)),
             ),
             (
                 sum(vec![bias.clone(), sines(4), bias]),
@@ -780,7 +943,7 @@ mod tests {
             assert_eq!(lanes.terms > 0, in_lanes, "{disturbance:?}");
             assert_eq!(lanes.impulses.map(|(k, _)| k), impulse_term);
             assert_eq!(lanes.sines.map(|(k, _)| k), sine_term);
-            assert_eq!(lanes.noise, noise_term);
+            assert_eq!(lanes.noise.map(|(k, n)| (k, n.is_some())), noise_term);
             // Only disturbances with impulse trains count onsets.
             assert_eq!(lanes.events, has_impulses(&disturbance), "{disturbance:?}");
             let mut d = [Lanes::splat(7.0); 2];

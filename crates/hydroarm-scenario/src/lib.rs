@@ -43,13 +43,13 @@ pub use current::{
     ConstantCurrentConfig, CurrentConfig, CurrentSample, CurrentSignal, MAX_CURRENT,
 };
 pub use disturbance::{
-    BiasConfig, Disturbance, DisturbanceConfig, Impulses, ImpulsesConfig, OrnsteinUhlenbeck,
-    OrnsteinUhlenbeckConfig, SinesConfig,
+    BiasConfig, Disturbance, DisturbanceConfig, Impulses, ImpulsesConfig, NoiseGenerator,
+    OrnsteinUhlenbeck, OrnsteinUhlenbeckConfig, SinesConfig,
 };
 pub use error::{Result, ScenarioError};
 pub use lanes::{DisturbanceLanes, ReferenceLanes, ScenarioLanes, SplineLanes};
 pub use nalgebra::Vector2;
-pub use normal::standard_normal;
+pub use normal::{normal_pair, standard_normal};
 pub use quintic::QuinticSpline;
 pub use range::UniformRange;
 pub use reference::{

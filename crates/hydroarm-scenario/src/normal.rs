@@ -1,7 +1,15 @@
-//! Standard normal draws for the block loop: `rand_distr`'s
-//! `StandardNormal` (its ziggurat, Marsaglia and Tsang 2000), re-stated so
-//! that its common case inlines into the caller, with the same bits and the
-//! same use of the generator, so seed streams are unchanged.
+//! Standard normal draws for the block loop, from one of two generators
+//! (docs/model.md §8):
+//!
+//! - [`standard_normal`]: `rand_distr`'s `StandardNormal` (its ziggurat,
+//!   Marsaglia and Tsang 2000) on a ChaCha8 stream, re-stated so that its
+//!   common case inlines into the caller, with the same bits and the same
+//!   use of the generator, so seed streams are unchanged. A draw takes a
+//!   data-dependent number of words, so lanes draw one after another.
+//! - [`normal_pair`]: the Box–Muller transform of two splitmix64 outputs,
+//!   straight-line code over [`Lanes`] with the kernel's polynomial `ln` and
+//!   `sin_cos`, so a block of lanes draws at once, with the same bits on
+//!   every instruction set.
 //!
 //! The tables are those of `rand_distr` 0.6 (`src/ziggurat_tables.rs`),
 //! copied verbatim. Copyright 2018 Developers of the Rand project, copyright
@@ -9,10 +17,40 @@
 //! project's. A test compares millions of draws with `rand_distr`'s, bit for
 //! bit, and the generators' positions after them.
 
+use std::f64::consts::TAU;
+
+use hydroarm_numerics::{fast, Bits, Lanes, Pair};
 use rand::{Rng, RngExt};
 use rand_distr::{Open01, StandardNormal};
 
-use crate::rng::ScenarioRng;
+use crate::rng::{splitmix_mix, ScenarioRng, SPLITMIX_GAMMA};
+
+/// A pair of independent standard normal draws in each lane from its
+/// splitmix64 `state`, and the state after them: the Box–Muller transform
+/// `(r cos φ, r sin φ)`, `r = √(−2 ln u₁)`, `φ = 2π (u₂ − ½)`, of the next two
+/// outputs of the generator (`u₁ ∈ (0, 1]` and `u₂ ∈ [0, 1)` from their top
+/// 52 bits). `r` reaches 8.5 (`u₁ = 2⁻⁵²`): the law is cut beyond 8.5σ,
+/// where its mass is 2·10⁻¹⁷.
+#[inline(always)]
+pub fn normal_pair<const L: usize>(state: Bits<L>) -> (Pair<L>, Bits<L>) {
+    let mut words = [[0u64; L]; 2];
+    let mut next = state.0;
+    for (l, s) in next.iter_mut().enumerate() {
+        words[0][l] = splitmix_mix(s.wrapping_add(SPLITMIX_GAMMA));
+        *s = s.wrapping_add(SPLITMIX_GAMMA.wrapping_mul(2));
+        words[1][l] = splitmix_mix(*s);
+    }
+    // A float in [1, 2) from a word's top 52 bits.
+    let unit = |w: [u64; L]| Bits(w).map(|b| (b >> 12) | ONE_BITS).to_float();
+    // 2 − [1, 2) is exact (Sterbenz).
+    let u1 = Lanes::splat(2.0) - unit(words[0]);
+    let radius = (fast::ln(u1) * -2.0).sqrt();
+    let (sin, cos) = fast::sin_cos((unit(words[1]) - 1.5) * TAU);
+    ([radius * cos, radius * sin], Bits(next))
+}
+
+/// The bits of `1.0`.
+const ONE_BITS: u64 = 0x3ff0_0000_0000_0000;
 
 /// A draw of the standard normal law from `rng`: the value and the stream
 /// use of `rng.sample(rand_distr::StandardNormal)`. The box test that
@@ -240,6 +278,100 @@ mod tests {
         assert!(
             tested > 30_000 && tails > 500,
             "{tested} tested, {tails} tails"
+        );
+    }
+
+    /// `normal_pair` of one lane from `state`, and the state after.
+    fn pair(state: u64) -> ([f64; 2], u64) {
+        let (xi, next) = normal_pair(Bits([state]));
+        ([xi[0].0[0], xi[1].0[0]], next.0[0])
+    }
+
+    #[test]
+    fn pairs_are_box_muller_of_two_splitmix64_outputs() {
+        use crate::rng::splitmix64;
+        let mut state = 0x1234_5678_9abc_def0u64;
+        for _ in 0..100_000 {
+            let (xi, next) = pair(state);
+            let (w1, w2) = (splitmix64(&mut state), splitmix64(&mut state));
+            assert_eq!(next, state);
+            // With libm's ln, sin and cos: the polynomial ones are within a few ulp.
+            let u1 = 1.0 - (w1 >> 12) as f64 / (1u64 << 52) as f64;
+            let u2 = (w2 >> 12) as f64 / (1u64 << 52) as f64;
+            let r = (-2.0 * u1.ln()).sqrt();
+            let phi = TAU * (u2 - 0.5);
+            for (got, want) in xi.into_iter().zip([r * phi.cos(), r * phi.sin()]) {
+                assert!(
+                    (got - want).abs() <= 1e-14 * (1.0 + want.abs()),
+                    "{got} {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lanes_draw_the_bits_of_one_lane_each() {
+        let states = Bits(std::array::from_fn::<u64, 16, _>(|l| {
+            (l as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 77
+        }));
+        let (mut lanes, mut one) = (states, states.0);
+        for _ in 0..1000 {
+            let (xi, next) = normal_pair(lanes);
+            for l in 0..16 {
+                let (want, after) = pair(one[l]);
+                assert_eq!(
+                    [xi[0].0[l].to_bits(), xi[1].0[l].to_bits()],
+                    want.map(f64::to_bits)
+                );
+                one[l] = after;
+            }
+            lanes = next;
+        }
+        assert_eq!(lanes.0, one);
+    }
+
+    #[test]
+    fn pairs_have_the_moments_of_two_independent_standard_normals() {
+        let n = 1_000_000;
+        let mut state = 99;
+        let (mut m1, mut m2, mut m3, mut m4, mut cross, mut beyond3) =
+            ([0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2], 0.0, 0usize);
+        let mut previous = 0.0;
+        let mut lag1 = 0.0;
+        for _ in 0..n {
+            let (xi, next) = pair(state);
+            state = next;
+            for j in 0..2 {
+                let x = xi[j];
+                m1[j] += x;
+                m2[j] += x * x;
+                m3[j] += x * x * x;
+                m4[j] += x * x * x * x;
+                beyond3 += usize::from(x.abs() > 3.0);
+            }
+            cross += xi[0] * xi[1];
+            lag1 += previous * xi[0];
+            previous = xi[1];
+        }
+        let n = n as f64;
+        // Standard errors at n = 10⁶: mean 1e-3, variance 1.4e-3, skewness
+        // 2.4e-3, kurtosis 9.8e-3, correlations 1e-3.
+        for j in 0..2 {
+            assert!((m1[j] / n).abs() < 5e-3, "mean {}", m1[j] / n);
+            assert!((m2[j] / n - 1.0).abs() < 7e-3, "variance {}", m2[j] / n);
+            assert!((m3[j] / n).abs() < 1.2e-2, "third moment {}", m3[j] / n);
+            assert!(
+                (m4[j] / n - 3.0).abs() < 5e-2,
+                "fourth moment {}",
+                m4[j] / n
+            );
+        }
+        assert!((cross / n).abs() < 5e-3, "within a pair {}", cross / n);
+        assert!((lag1 / n).abs() < 5e-3, "between pairs {}", lag1 / n);
+        // P(|x| > 3) = 0.0027: 5400 of 2·10⁶, standard error 73.
+        assert!(
+            (beyond3 as f64 - 5400.0).abs() < 400.0,
+            "{beyond3} beyond 3σ"
         );
     }
 }

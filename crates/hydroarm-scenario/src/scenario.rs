@@ -5,7 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::current::{CurrentConfig, CurrentSample, CurrentSignal};
 use crate::disturbance::{
-    Disturbance, DisturbanceConfig, ImpulsesConfig, OrnsteinUhlenbeckConfig, SinesConfig,
+    Disturbance, DisturbanceConfig, ImpulsesConfig, NoiseGenerator, OrnsteinUhlenbeckConfig,
+    SinesConfig,
 };
 use crate::error::Result;
 use crate::range::UniformRange;
@@ -63,6 +64,7 @@ impl ScenarioConfig {
                     DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
                         sigma: [0.5, 0.5],
                         tau_c: 0.2,
+                        generator: NoiseGenerator::Chacha8,
                     }),
                     DisturbanceConfig::Impulses(ImpulsesConfig {
                         rate: 0.1,
@@ -74,6 +76,14 @@ impl ScenarioConfig {
             },
             current: CurrentConfig::default(),
         }
+    }
+
+    /// This config with every Ornstein–Uhlenbeck term of its disturbance and
+    /// current drawing from `generator`.
+    pub fn with_noise_generator(mut self, generator: NoiseGenerator) -> Self {
+        self.disturbance.set_noise_generator(generator);
+        self.current.set_noise_generator(generator);
+        self
     }
 
     /// Checks every part; errors name the field as `reference.…`,
@@ -151,6 +161,25 @@ impl Scenario {
 mod tests {
     use super::*;
     use crate::rng::stream_rng;
+
+    #[test]
+    fn the_noise_generator_is_set_in_every_term() {
+        let ou = OrnsteinUhlenbeckConfig::default();
+        let config = ScenarioConfig {
+            current: CurrentConfig::Sum {
+                terms: vec![CurrentConfig::None {}, CurrentConfig::OrnsteinUhlenbeck(ou)],
+            },
+            ..ScenarioConfig::random_tracking()
+        }
+        .with_noise_generator(NoiseGenerator::Splitmix);
+        let text = serde_json::to_string(&config).unwrap();
+        // The disturbance's noise and the current's gusts; nothing else changed.
+        assert_eq!(text.matches(r#""generator":"splitmix""#).count(), 2, "{text}");
+        assert!(!text.contains("chacha8"), "{text}");
+        let back = config.with_noise_generator(NoiseGenerator::Chacha8);
+        assert_eq!(back.reference, ScenarioConfig::random_tracking().reference);
+        assert_eq!(back.disturbance, ScenarioConfig::random_tracking().disturbance);
+    }
 
     #[test]
     fn default_is_the_paper() {

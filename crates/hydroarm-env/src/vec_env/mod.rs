@@ -111,7 +111,7 @@ pub struct EnvSnapshot {
 /// The first bytes of a serialised [`EnvSnapshot`].
 const SNAPSHOT_MAGIC: [u8; 4] = *b"HYAS";
 /// The layout version of [`EnvSnapshot`]; restoring another is an error.
-const SNAPSHOT_FORMAT: u32 = 3;
+const SNAPSHOT_FORMAT: u32 = 4;
 
 impl EnvSnapshot {
     /// The snapshot as bytes (postcard), for pickling and files.
