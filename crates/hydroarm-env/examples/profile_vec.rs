@@ -6,9 +6,12 @@
 //! `HYDROARM_INSTRUCTION_SET=baseline|avx2|avx512` runs that instruction set
 //! instead of the fastest one (`auto`); `HYDROARM_FRAME_SKIP=k` holds each
 //! action for `k` ticks instead of the configuration's (100 by default);
-//! `HYDROARM_THREADS=t` steps the batch on `t` threads instead of one.
+//! `HYDROARM_THREADS=t` steps the batch on `t` threads instead of one;
+//! `HYDROARM_NOISE=chacha8|splitmix` draws every Ornstein–Uhlenbeck term's
+//! normals from that generator instead of the configuration's.
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
+use hydroarm_scenario::{CurrentConfig, NoiseGenerator};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -25,7 +28,7 @@ fn main() {
             ..EnvConfig::default()
         },
     };
-    let current = args.next().map_or_else(Default::default, |s| {
+    let current: CurrentConfig = args.next().map_or_else(Default::default, |s| {
         serde_json::from_str(&s).expect("current")
     });
     let instruction_set = std::env::var("HYDROARM_INSTRUCTION_SET").map_or_else(
@@ -42,10 +45,18 @@ fn main() {
         s.parse()
             .expect("HYDROARM_FRAME_SKIP: ticks per agent step")
     });
+    let (mut disturbance, mut current) = (config.disturbance.clone(), current);
+    if let Ok(name) = std::env::var("HYDROARM_NOISE") {
+        let generator: NoiseGenerator =
+            serde_json::from_value(serde_json::Value::String(name)).expect("noise generator");
+        disturbance.set_noise_generator(generator);
+        current.set_noise_generator(generator);
+    }
     let config = EnvConfig {
+        disturbance,
+        current,
         num_threads,
         frame_skip,
-        current,
         instruction_set,
         ..config
     };
