@@ -881,3 +881,42 @@ def test_recovery_without_impulses_is_nan_and_settings_are_checked() -> None:
             make("hydroarm/Tracking-v0", recovery=recovery)
     with pytest.raises(ConfigError, match="holds"):
         make("hydroarm/Tracking-v0", recovery={"holds": 1.0})
+
+
+def _noise(generator: str) -> dict[str, Any]:
+    """The default tracking disturbance with its noise drawn by `generator`."""
+    return {
+        "kind": "sum",
+        "terms": [
+            {"kind": "sines"},
+            {
+                "kind": "ornstein_uhlenbeck",
+                "sigma": [0.5, 0.5],
+                "tau_c": 0.2,
+                "generator": generator,
+            },
+        ],
+    }
+
+
+def _noisy_rollout(generator: str, seed: int) -> NDArray[np.float32]:
+    envs = gym.make_vec(
+        "hydroarm/Tracking-v0", num_envs=20, duration=0.1, disturbance=_noise(generator)
+    )
+    obs, _ = envs.reset(seed=seed)
+    rows = [obs]
+    for _ in range(5):
+        obs, *_ = envs.step(np.zeros((20, 2), dtype=np.float32))
+        rows.append(obs)
+    envs.close()
+    return np.stack(rows)
+
+
+def test_the_noise_generator_is_a_disturbance_key() -> None:
+    # 20 environments: a block of 16 in lanes and four narrower ones.
+    splitmix = _noisy_rollout("splitmix", 3)
+    np.testing.assert_array_equal(splitmix, _noisy_rollout("splitmix", 3))
+    assert np.isfinite(splitmix).all()
+    assert not np.array_equal(splitmix, _noisy_rollout("chacha8", 3))
+    with pytest.raises(ConfigError, match="mt19937"):
+        gym.make("hydroarm/Tracking-v0", disturbance=_noise("mt19937"))
