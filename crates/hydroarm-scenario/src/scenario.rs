@@ -174,11 +174,18 @@ mod tests {
         .with_noise_generator(NoiseGenerator::Splitmix);
         let text = serde_json::to_string(&config).unwrap();
         // The disturbance's noise and the current's gusts; nothing else changed.
-        assert_eq!(text.matches(r#""generator":"splitmix""#).count(), 2, "{text}");
+        assert_eq!(
+            text.matches(r#""generator":"splitmix""#).count(),
+            2,
+            "{text}"
+        );
         assert!(!text.contains("chacha8"), "{text}");
         let back = config.with_noise_generator(NoiseGenerator::Chacha8);
         assert_eq!(back.reference, ScenarioConfig::random_tracking().reference);
-        assert_eq!(back.disturbance, ScenarioConfig::random_tracking().disturbance);
+        assert_eq!(
+            back.disturbance,
+            ScenarioConfig::random_tracking().disturbance
+        );
     }
 
     #[test]
