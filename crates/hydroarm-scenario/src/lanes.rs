@@ -548,7 +548,7 @@ impl<const L: usize> DisturbanceLanes<L> {
             )
             .map(|o| (k, o))
         });
-        let noise = (0..n)
+        let noise_term = (0..n)
             .find(|&k| {
                 lanes
                     .iter()
@@ -564,7 +564,7 @@ impl<const L: usize> DisturbanceLanes<L> {
             terms: n,
             impulses,
             sines,
-            noise,
+            noise: noise_term,
             events: lanes.iter().any(|s| s.disturbance.has_events()),
         }
     }
