@@ -337,6 +337,9 @@ struct NoiseLanes<const L: usize> {
     decay: Lanes<L>,
     diffusion: Pair<L>,
     state: Bits<L>,
+    /// Lane ticks advanced by the lanes' transition (not a lane's own sample).
+    #[cfg(test)]
+    advanced: usize,
 }
 
 impl<const L: usize> NoiseLanes<L> {
@@ -357,6 +360,8 @@ impl<const L: usize> NoiseLanes<L> {
             decay: zero,
             diffusion: [zero; 2],
             state: Bits::splat(0),
+            #[cfg(test)]
+            advanced: 0,
         };
         for (l, n) in noises.enumerate().take(L) {
             lanes.load(l, n);
@@ -422,6 +427,10 @@ impl<const L: usize> NoiseLanes<L> {
                 }
                 self.t.0[l] = t.0[l];
                 self.state.0[l] = next.0[l];
+                #[cfg(test)]
+                {
+                    self.advanced += 1;
+                }
             } else {
                 let v = n.sample(t.0[l]);
                 out[0].0[l] = v[0];
@@ -983,6 +992,16 @@ mod tests {
                 }
                 // A lane not on keeps what it held.
                 assert_eq!((d[0].0[3], d[1].0[3], onsets[3]), (7.0, 7.0, 99));
+            }
+            // Splitmix noise in lanes advances a lane's tick by the lanes'
+            // transition (the bits above cannot tell it from a lane's own
+            // sample) when the lane holds its noise at an unchanged step:
+            // lane 0 at all of its 1500 ticks but the first two, lane 2 also
+            // not at the two after each of the 214 samples at `mid`, lane 1
+            // (whose step alternates) never.
+            if let Some((_, Some(noise))) = lanes.noise {
+                let mids = (0..1500).filter(|k| k % 7 == 3).count();
+                assert_eq!(noise.advanced, 1498 + (1498 - 2 * mids), "{disturbance:?}");
             }
             // The dense trains meet many onsets; the default train a few.
             let dense = disturbance == dense_impulses()
