@@ -589,6 +589,60 @@ fn blocks_step_each_environment_as_it_steps_alone(n: usize, generator: NoiseGene
 }
 
 #[test]
+fn a_continuous_disturbance_in_lanes_steps_each_environment_as_it_steps_alone() {
+    // Sines and a bias, smooth, sampled at the RK4 stage times: each tick's
+    // stage samples move every lane's oscillator on from the block's sine
+    // lanes, which load it again at the next tick.
+    let smooth = DisturbanceConfig::Sum {
+        terms: vec![
+            DisturbanceConfig::Sines(Default::default()),
+            DisturbanceConfig::Bias(Default::default()),
+        ],
+    };
+    let config = EnvConfig {
+        disturbance: smooth,
+        continuous_disturbance: true,
+        ..varied(Control::Residual)
+    };
+    // Environments `ids` of the batch, each seeded `40 + i` and given the
+    // actions of its own index.
+    let run = |ids: &[usize]| {
+        let mut env = VecEnv::new(config.clone(), ids.len()).unwrap();
+        let mut buf = Buffers::for_env(&env);
+        let seeds: Vec<u64> = ids.iter().map(|&i| 40 + i as u64).collect();
+        env.reset(None, Some(&seeds), None, buf.outputs()).unwrap();
+        let d = env.obs_dim();
+        let mut views = vec![];
+        for k in 0..12 {
+            let a: Vec<f64> = ids
+                .iter()
+                .flat_map(|&i| [0, 1].map(|c| ((k * 5 + 2 * i + c) as f64).sin() * 0.2))
+                .collect();
+            env.step(&a, buf.outputs()).unwrap();
+            let view = |j: usize| {
+                let obs = buf.obs[d * j..d * (j + 1)].to_vec();
+                (obs, env.snapshot(j).unwrap().to_bytes())
+            };
+            views.push((0..ids.len()).map(view).collect::<Vec<_>>());
+        }
+        views
+    };
+    let batch = run(&(0..16).collect::<Vec<_>>());
+    for i in 0..16 {
+        let alone = run(&[i]);
+        for (k, views) in alone.iter().enumerate() {
+            assert_eq!(batch[k][i], views[0], "env {i} step {k}");
+        }
+    }
+    // The disturbance moves the arm: a held one gives other observations.
+    let held = EnvConfig {
+        continuous_disturbance: false,
+        ..config.clone()
+    };
+    assert_ne!(rollout(&held, 1, 12, 40), rollout(&config, 1, 12, 40));
+}
+
+#[test]
 fn next_step_autoreset_and_disabled() {
     let base = EnvConfig {
         duration: 0.02,
