@@ -634,7 +634,8 @@ fn a_continuous_disturbance_in_lanes_steps_each_environment_as_it_steps_alone() 
             assert_eq!(batch[k][i], views[0], "env {i} step {k}");
         }
     }
-    // The disturbance moves the arm: a held one gives other observations.
+    // The stage samples matter: the disturbance held over each tick gives
+    // other observations.
     let held = EnvConfig {
         continuous_disturbance: false,
         ..config.clone()
