@@ -23,7 +23,7 @@ use hydroarm_numerics::{fast, Bits, Lanes, Pair};
 use rand::{Rng, RngExt};
 use rand_distr::{Open01, StandardNormal};
 
-use crate::rng::{splitmix_mix, ScenarioRng, SPLITMIX_GAMMA};
+use crate::rng::{splitmix64, ScenarioRng};
 
 /// A pair of independent standard normal draws in each lane from its
 /// splitmix64 `state`, and the state after them: the Box–Muller transform
@@ -36,9 +36,8 @@ pub fn normal_pair<const L: usize>(state: Bits<L>) -> (Pair<L>, Bits<L>) {
     let mut words = [[0u64; L]; 2];
     let mut next = state.0;
     for (l, s) in next.iter_mut().enumerate() {
-        words[0][l] = splitmix_mix(s.wrapping_add(SPLITMIX_GAMMA));
-        *s = s.wrapping_add(SPLITMIX_GAMMA.wrapping_mul(2));
-        words[1][l] = splitmix_mix(*s);
+        words[0][l] = splitmix64(s);
+        words[1][l] = splitmix64(s);
     }
     // A float in [1, 2) from a word's top 52 bits.
     let unit = |w: [u64; L]| Bits(w).map(|b| (b >> 12) | ONE_BITS).to_float();
@@ -289,7 +288,6 @@ mod tests {
 
     #[test]
     fn pairs_are_box_muller_of_two_splitmix64_outputs() {
-        use crate::rng::splitmix64;
         let mut state = 0x1234_5678_9abc_def0u64;
         for _ in 0..100_000 {
             let (xi, next) = pair(state);

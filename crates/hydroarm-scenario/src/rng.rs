@@ -16,18 +16,10 @@ pub type ScenarioRng = rand_chacha::ChaCha8Rng;
 
 /// One step of splitmix64 (Steele, Lea & Flood 2014): advances `state` and
 /// returns a well-mixed 64-bit value.
-pub(crate) fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(SPLITMIX_GAMMA);
-    splitmix_mix(*state)
-}
-
-/// splitmix64's increment of its state: `2⁶⁴/φ`, rounded to odd.
-pub(crate) const SPLITMIX_GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
-
-/// splitmix64's output function of its state (a variant of MurmurHash3's
-/// finaliser).
 #[inline(always)]
-pub(crate) fn splitmix_mix(mut z: u64) -> u64 {
+pub(crate) fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
