@@ -81,6 +81,20 @@ def test_same_seed_is_bit_identical_and_seeds_differ_with_noise() -> None:
     assert not np.array_equal(a.traces["theta"], c.traces["theta"])
 
 
+def test_the_sensor_noise_generator_gives_its_own_reproducible_noise() -> None:
+    def theta(generator: str, noise: float = 1e-4) -> np.ndarray:
+        run = hydroarm.evaluate(
+            duration=0.3, sensor_noise=noise, sensor_noise_generator=generator, seed=3
+        )
+        return np.asarray(run.traces["theta"])
+
+    splitmix = theta("splitmix")
+    np.testing.assert_array_equal(splitmix, theta("splitmix"))
+    assert not np.array_equal(splitmix, theta("chacha8"))
+    # Without sensor noise the generator draws nothing.
+    np.testing.assert_array_equal(theta("splitmix", 0.0), theta("chacha8", 0.0))
+
+
 def test_options_model_mismatch_and_scenarios_change_the_run() -> None:
     base = hydroarm.evaluate(duration=0.5).traces["theta"]
     variants = [
@@ -112,6 +126,7 @@ def test_options_model_mismatch_and_scenarios_change_the_run() -> None:
         (lambda: hydroarm.evaluate(law_params={"p": 6}), "p"),
         (lambda: hydroarm.evaluate(observer_params={"k9": 1.0}), "k9"),
         (lambda: hydroarm.evaluate(scenario="storm"), "scenario"),
+        (lambda: hydroarm.evaluate(sensor_noise_generator="pcg64"), "pcg64"),
         (
             lambda: hydroarm.evaluate(scenario={"reference": {"kind": "zigzag"}}),
             "zigzag",

@@ -78,6 +78,29 @@ def test_a_restored_state_continues_bit_for_bit_across_episode_ends() -> None:
     assert_same(roll(other, 25, 60), expected)
 
 
+def test_the_splitmix_noises_state_is_part_of_the_state() -> None:
+    noise = {"kind": "ornstein_uhlenbeck", "generator": "splitmix"}
+    config = {
+        **VARIED,
+        "sensor_noise_generator": "splitmix",
+        "disturbance": {"kind": "sum", "terms": [{"kind": "sines"}, noise]},
+    }
+    env = TrackingEnv(control="residual", **config)
+    env.reset(seed=5)
+    roll(env, 0, 25)
+    state = env.get_state()
+    expected = roll(env, 25, 60)
+    other = TrackingEnv(control="residual", **config)
+    other.reset(seed=999)
+    other.set_state(state)
+    assert_same(roll(other, 25, 60), expected)
+    # The state is of this configuration: one with the other generator refuses it.
+    chacha = TrackingEnv(control="residual", **{**config, "sensor_noise_generator": "chacha8"})
+    chacha.reset(seed=5)
+    with pytest.raises(StateError):
+        chacha.set_state(state)
+
+
 def test_a_pid_baselines_integral_is_part_of_the_state() -> None:
     env = TrackingEnv(control="residual", baseline="none-pid", **VARIED)
     env.reset(seed=5)

@@ -142,6 +142,7 @@ def evaluate(
     nominal: PlantParams | Mapping[str, Any] | None = None,
     *,
     sensor_noise: float = 0.0,
+    sensor_noise_generator: str = "chacha8",
     n_sub: int = 1,
     initial_state: Sequence[float] | None = None,
     continuous_disturbance: bool = False,
@@ -162,6 +163,9 @@ def evaluate(
         nominal: the controller's model (default: the paper's plant); a
             different one is model mismatch.
         sensor_noise: standard deviation of the noise on the measured angles (rad).
+        sensor_noise_generator: the generator of its Gaussian draws,
+            ``"chacha8"`` (from the seed's stream) or ``"splitmix"`` (a
+            splitmix64 state seeded from it; docs/model.md §8).
         n_sub: RK4 steps of the plant per control period.
         initial_state: ``[θ1, θ2, θ̇1, θ̇2]`` at ``t = 0`` (default zeros).
         continuous_disturbance: evaluate the disturbance at the RK4 stage times
@@ -206,6 +210,7 @@ def evaluate(
         "duration": duration,
         "seed": seed,
         "sensor_noise": sensor_noise,
+        "sensor_noise_generator": sensor_noise_generator,
         "n_sub": n_sub,
         "continuous_disturbance": continuous_disturbance,
     }

@@ -26,8 +26,8 @@ use hydroarm_env::{
 use hydroarm_numerics::{Lanes, Mask};
 use hydroarm_plant::{Model, Plant, PlantParams, State, StateLanes};
 use hydroarm_scenario::{
-    stream_rng, DisturbanceConfig, ReferenceConfig, Scenario, ScenarioConfig, ScenarioLanes,
-    ScenarioRng,
+    stream_rng, DisturbanceConfig, NoiseGenerator, ReferenceConfig, Scenario, ScenarioConfig,
+    ScenarioLanes, ScenarioRng,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -279,7 +279,8 @@ fn time_part(part: Part, isa: InstructionSet, config: &ScenarioConfig, rounds: u
     let scenarios: Vec<Scenario> = (0..L)
         .map(|_| Scenario::new(config, 100.0, &mut rng).unwrap())
         .collect();
-    let settings = LoopSettings::new(DT, 1, 0.0, false, &scenarios[0]).unwrap();
+    let settings =
+        LoopSettings::new(DT, 1, 0.0, NoiseGenerator::Chacha8, false, &scenarios[0]).unwrap();
     let rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
     (0..rounds)
         .map(|_| {

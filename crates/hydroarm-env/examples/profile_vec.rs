@@ -8,7 +8,9 @@
 //! action for `k` ticks instead of the configuration's (100 by default);
 //! `HYDROARM_THREADS=t` steps the batch on `t` threads instead of one;
 //! `HYDROARM_NOISE=chacha8|splitmix` draws every Ornstein–Uhlenbeck term's
-//! normals from that generator instead of the configuration's.
+//! normals, and the sensor noise's, from that generator instead of the
+//! configuration's; `HYDROARM_SENSOR_NOISE=σ` adds sensor noise of standard
+//! deviation `σ` rad (none by default).
 
 use hydroarm_env::{Buffers, Control, EnvConfig, VecEnv};
 use hydroarm_scenario::{CurrentConfig, NoiseGenerator};
@@ -46,15 +48,23 @@ fn main() {
             .expect("HYDROARM_FRAME_SKIP: ticks per agent step")
     });
     let (mut disturbance, mut current) = (config.disturbance.clone(), current);
+    let mut sensor_noise_generator = config.sensor_noise_generator;
     if let Ok(name) = std::env::var("HYDROARM_NOISE") {
         let generator: NoiseGenerator =
             serde_json::from_value(serde_json::Value::String(name)).expect("noise generator");
         disturbance.set_noise_generator(generator);
         current.set_noise_generator(generator);
+        sensor_noise_generator = generator;
     }
+    let sensor_noise = std::env::var("HYDROARM_SENSOR_NOISE").map_or(config.sensor_noise, |s| {
+        s.parse()
+            .expect("HYDROARM_SENSOR_NOISE: the sensor noise's standard deviation (rad)")
+    });
     let config = EnvConfig {
         disturbance,
         current,
+        sensor_noise,
+        sensor_noise_generator,
         num_threads,
         frame_skip,
         instruction_set,

@@ -5,7 +5,9 @@ use hydroarm_control::{
     BaselineConfig, ClassicalParams, LimiterParams, ObserverParams, SlidingModeParams, Velocity,
 };
 use hydroarm_plant::PlantParams;
-use hydroarm_scenario::{CurrentConfig, DisturbanceConfig, ReferenceConfig, ScenarioConfig};
+use hydroarm_scenario::{
+    CurrentConfig, DisturbanceConfig, NoiseGenerator, ReferenceConfig, ScenarioConfig,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, check_in, invalid, Result};
@@ -287,6 +289,8 @@ pub struct EnvConfig {
     pub current: CurrentConfig,
     /// Standard deviation of the sensor noise on θ (rad).
     pub sensor_noise: f64,
+    /// The generator of the sensor noise's Gaussian draws (docs/model.md §8).
+    pub sensor_noise_generator: NoiseGenerator,
     /// Evaluate the disturbance at the RK4 stage times instead of holding it
     /// over each control period; needs a smooth disturbance.
     pub continuous_disturbance: bool,
@@ -340,6 +344,7 @@ impl Default for EnvConfig {
             disturbance: scenario.disturbance,
             current: scenario.current,
             sensor_noise: 0.0,
+            sensor_noise_generator: NoiseGenerator::default(),
             continuous_disturbance: false,
             plant: PlantParams::default(),
             nominal: PlantParams::default(),

@@ -8,7 +8,9 @@
 use hydroarm_control::{Baseline, BaselineConfig, GainLanes};
 use hydroarm_numerics::Mask;
 use hydroarm_plant::{Model, Plant, PlantParams, State};
-use hydroarm_scenario::{stream_rng, Scenario, ScenarioConfig, ScenarioLanes, ScenarioRng};
+use hydroarm_scenario::{
+    stream_rng, NoiseGenerator, Scenario, ScenarioConfig, ScenarioLanes, ScenarioRng,
+};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -40,6 +42,8 @@ pub struct EvaluateConfig {
     pub seed: u64,
     /// Standard deviation of the sensor noise on θ (rad).
     pub sensor_noise: f64,
+    /// The generator of the sensor noise's Gaussian draws (docs/model.md §8).
+    pub sensor_noise_generator: NoiseGenerator,
     /// Initial state `[θ1, θ2, θ̇1, θ̇2]`.
     pub initial_state: [f64; 4],
     /// Evaluate the disturbance at the RK4 stage times (smooth disturbances
@@ -64,6 +68,7 @@ impl Default for EvaluateConfig {
             duration: 20.0,
             seed: 0,
             sensor_noise: 0.0,
+            sensor_noise_generator: NoiseGenerator::default(),
             initial_state: [0.0; 4],
             continuous_disturbance: false,
             recovery: RecoveryConfig::default(),
@@ -351,6 +356,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
         config.dt_ctrl,
         config.n_sub,
         config.sensor_noise,
+        config.sensor_noise_generator,
         config.continuous_disturbance,
         &scenario,
     )?;

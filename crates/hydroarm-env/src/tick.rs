@@ -20,12 +20,14 @@
 //!    current sampled at the stage times when declared continuous).
 
 use hydroarm_control::{Baseline, CommandLanes, GainLanes, ObserverLanes, ObserverState};
-use hydroarm_numerics::{Lanes, Mask, Pair};
+use hydroarm_numerics::{Bits, Lanes, Mask, Pair};
 use hydroarm_plant::{Current, Flow, Model, State, StateLanes};
 use hydroarm_scenario::{
-    standard_normal, CurrentSignal, RefSample, Scenario, ScenarioLanes, ScenarioRng,
+    normal_pair, standard_normal, CurrentSignal, NoiseGenerator, RefSample, Scenario,
+    ScenarioLanes, ScenarioRng,
 };
 use nalgebra::Vector2;
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_in, invalid, Result};
@@ -44,31 +46,28 @@ pub struct Lane {
     /// (or at the start), so an observation between ticks sees what the
     /// controller will see.
     pub y: Vector2<f64>,
+    /// The splitmix64 state of the sensor noise's draws
+    /// ([`LoopSettings::sensor_noise_generator`] `splitmix`; zero otherwise).
+    pub noise: u64,
 }
 
 impl Lane {
-    /// A lane at tick 0 in `state`, with zero estimates and its first measurement drawn.
+    /// A lane at tick 0 in `state`, with zero estimates and its first
+    /// measurement drawn. With sensor noise from `splitmix`, the noise's
+    /// state is seeded first, by one word of `rng`.
     pub fn start(state: State, settings: &LoopSettings, rng: &mut ScenarioRng) -> Self {
-        Self {
+        let mut block = Block::<1>::gather(&[Self {
             state,
-            xhat: ObserverState::default(),
-            tick: 0,
-            y: measure(&state, settings, rng),
+            ..Self::default()
+        }]);
+        if settings.sensor_noise > 0.0
+            && settings.sensor_noise_generator == NoiseGenerator::Splitmix
+        {
+            block.noise = Bits([rng.next_u64()]);
         }
+        block.measure(settings, std::slice::from_mut(rng), Mask::splat(true));
+        block.lane(0)
     }
-}
-
-/// `y = θ` plus Gaussian sensor noise.
-#[inline]
-pub fn measure(state: &State, settings: &LoopSettings, rng: &mut ScenarioRng) -> Vector2<f64> {
-    let mut y = state.theta;
-    if settings.sensor_noise > 0.0 {
-        for j in 0..2 {
-            let n = standard_normal(rng);
-            y[j] += settings.sensor_noise * n;
-        }
-    }
-    y
 }
 
 /// Where the commanded torque `τw` comes from.
@@ -123,6 +122,8 @@ pub struct Block<const L: usize> {
     pub y: Pair<L>,
     /// Control ticks since each episode started.
     pub tick: [u64; L],
+    /// The sensor noise's splitmix64 states ([`Lane::noise`]).
+    pub noise: Bits<L>,
 }
 
 impl<const L: usize> Default for Block<L> {
@@ -132,6 +133,7 @@ impl<const L: usize> Default for Block<L> {
             xhat: ObserverLanes::default(),
             y: [Lanes::splat(0.0); 2],
             tick: [0; L],
+            noise: Bits([0; L]),
         }
     }
 }
@@ -146,6 +148,7 @@ impl<const L: usize> Block<L> {
             b.y[0].0[l] = lane.y[0];
             b.y[1].0[l] = lane.y[1];
             b.tick[l] = lane.tick;
+            b.noise.0[l] = lane.noise;
         }
         b
     }
@@ -157,6 +160,7 @@ impl<const L: usize> Block<L> {
             xhat: self.xhat.get(l),
             tick: self.tick[l],
             y: Vector2::new(self.y[0].0[l], self.y[1].0[l]),
+            noise: self.noise.0[l],
         }
     }
 }
@@ -170,6 +174,10 @@ pub struct LoopSettings {
     pub n_sub: u32,
     /// Standard deviation of the sensor noise on θ (rad); 0 for none.
     pub sensor_noise: f64,
+    /// The generator of the sensor noise's Gaussian draws (docs/model.md
+    /// §8): `chacha8` draws them from each loop's own stream, `splitmix`
+    /// from a splitmix64 state of the loop's own, every lane of a block at once.
+    pub sensor_noise_generator: NoiseGenerator,
     /// Evaluate the disturbance (and the current) at the RK4 stage times
     /// instead of holding `d_w(t_k)` over the control period (smooth
     /// disturbances only).
@@ -186,6 +194,7 @@ impl LoopSettings {
         dt_ctrl: f64,
         n_sub: u32,
         sensor_noise: f64,
+        sensor_noise_generator: NoiseGenerator,
         continuous_disturbance: bool,
         scenario: &Scenario,
     ) -> Result<Self> {
@@ -208,6 +217,7 @@ impl LoopSettings {
             dt_ctrl,
             n_sub,
             sensor_noise,
+            sensor_noise_generator,
             continuous_disturbance,
             current: !matches!(scenario.current, CurrentSignal::Still),
         })
@@ -225,6 +235,7 @@ impl LoopSettings {
             dt_ctrl: self.dt_ctrl,
             n_sub: self.n_sub,
             sensor_noise: 0.0,
+            sensor_noise_generator: self.sensor_noise_generator,
             continuous_disturbance: false,
             current: false,
         })
@@ -567,25 +578,48 @@ pub fn tick<const L: usize>(
     block.state = StateLanes::select(commit, &next, &block.state);
     block.xhat = ObserverLanes::select(commit, &xhat, &block.xhat);
     record.finite = finite;
-    // The next measurement: y = θ (+ noise drawn from each lane's own stream).
-    let mut noise = [Lanes::splat(0.0); 2];
     for l in 0..L {
-        if alive.0[l] {
-            block.tick[l] += 1;
-            if settings.sensor_noise > 0.0 {
-                for n in &mut noise {
-                    n.0[l] = standard_normal(&mut rngs[l]);
-                }
-            }
-        }
+        block.tick[l] += u64::from(alive.0[l]);
     }
-    for j in 0..2 {
-        let y = if settings.sensor_noise > 0.0 {
-            block.state.theta[j] + noise[j] * settings.sensor_noise
-        } else {
-            block.state.theta[j]
+    block.measure(settings, rngs, alive);
+}
+
+impl<const L: usize> Block<L> {
+    /// The next measurement of the lanes in `alive`: `y = θ`, plus the
+    /// sensor noise drawn from each lane's own stream `rngs[l]` (`chacha8`)
+    /// or from its splitmix64 state, every lane at once (`splitmix`).
+    #[inline(always)]
+    fn measure(&mut self, settings: &LoopSettings, rngs: &mut [ScenarioRng], alive: Mask<L>) {
+        if settings.sensor_noise == 0.0 {
+            self.y = [0, 1].map(|j| alive.select(self.state.theta[j], self.y[j]));
+            return;
+        }
+        let noise = match settings.sensor_noise_generator {
+            NoiseGenerator::Chacha8 => {
+                let mut noise = [Lanes::splat(0.0); 2];
+                for (l, rng) in rngs.iter_mut().enumerate().take(L) {
+                    if alive.0[l] {
+                        for n in &mut noise {
+                            n.0[l] = standard_normal(rng);
+                        }
+                    }
+                }
+                noise
+            }
+            NoiseGenerator::Splitmix => {
+                let (noise, next) = normal_pair(self.noise);
+                for l in 0..L {
+                    if alive.0[l] {
+                        self.noise.0[l] = next.0[l];
+                    }
+                }
+                noise
+            }
         };
-        block.y[j] = alive.select(y, block.y[j]);
+        self.y = [0, 1].map(|j| {
+            let y = self.state.theta[j] + noise[j] * settings.sensor_noise;
+            alive.select(y, self.y[j])
+        });
     }
 }
 
@@ -633,7 +667,90 @@ mod tests {
             ..ScenarioConfig::paper()
         };
         let scenario = Scenario::new(&config, 1.0, &mut stream_rng(0, 0)).unwrap();
-        LoopSettings::new(1e-3, 10, noise, continuous, &scenario).unwrap()
+        LoopSettings::new(
+            1e-3,
+            10,
+            noise,
+            NoiseGenerator::Chacha8,
+            continuous,
+            &scenario,
+        )
+        .unwrap()
+    }
+
+    /// A block of 16 lanes in distinct states, with splitmix64 sensor-noise
+    /// states seeded from their own streams.
+    fn noisy_block(settings: &LoopSettings) -> Block<16> {
+        let lanes: Vec<Lane> = (0..16)
+            .map(|l| {
+                let state = State {
+                    theta: Vector2::new(0.1 * l as f64, -0.05 * l as f64),
+                    theta_dot: Vector2::zeros(),
+                };
+                Lane::start(state, settings, &mut stream_rng(l as u64, 0))
+            })
+            .collect();
+        Block::gather(&lanes)
+    }
+
+    #[test]
+    fn splitmix_sensor_noise_is_each_lanes_own_and_standard_normal() {
+        let sigma = 1e-3;
+        let settings = LoopSettings {
+            sensor_noise_generator: NoiseGenerator::Splitmix,
+            ..settings(sigma, false, CurrentConfig::default())
+        };
+        let mut block = noisy_block(&settings);
+        assert!((0..16).all(|l| block.noise.0[l] != 0), "seeded");
+        // Lanes 3 and 9 sit out: their state and measurement stay.
+        let alive = Mask(std::array::from_fn(|l| l != 3 && l != 9));
+        let mut alone: Vec<Block<1>> = (0..16).map(|l| Block::gather(&[block.lane(l)])).collect();
+        let (held, held_y) = (block.noise.0[3], [block.y[0].0[3], block.y[1].0[3]]);
+        let mut z = Vec::new();
+        for _ in 0..4000 {
+            block.measure(&settings, &mut [], alive);
+            for (l, one) in alone.iter_mut().enumerate() {
+                if alive.0[l] {
+                    one.measure(&settings, &mut [], Mask::splat(true));
+                    let lane = block.lane(l);
+                    assert_eq!(lane, one.lane(0), "lane {l} as alone");
+                    z.extend((0..2).map(|j| (lane.y[j] - lane.state.theta[j]) / sigma));
+                }
+            }
+        }
+        assert_eq!(block.noise.0[3], held);
+        assert_eq!([block.y[0].0[3], block.y[1].0[3]], held_y);
+        // 4000 ticks × 14 lanes × 2 joints: the mean within 4 standard
+        // errors of 0, the variance of 1, successive draws uncorrelated.
+        let n = z.len() as f64;
+        let mean = z.iter().sum::<f64>() / n;
+        let var = z.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        let lag = z.windows(3).map(|w| w[0] * w[2]).sum::<f64>() / (n - 2.0);
+        let bound = 4.0 / n.sqrt();
+        assert!(mean.abs() < bound, "mean {mean}");
+        assert!((var - 1.0).abs() < 4.0 * (2.0 / n).sqrt(), "variance {var}");
+        assert!(lag.abs() < bound, "lag correlation {lag}");
+    }
+
+    #[test]
+    fn the_sensor_noise_generator_is_the_settings() {
+        let chacha = settings(1e-3, false, CurrentConfig::default());
+        let splitmix = LoopSettings {
+            sensor_noise_generator: NoiseGenerator::Splitmix,
+            ..chacha
+        };
+        let (a, b) = (noisy_block(&chacha), noisy_block(&splitmix));
+        // chacha8 leaves the splitmix states at zero and draws other noise.
+        assert_eq!(a.noise, Bits([0; 16]));
+        assert_eq!(a.state, b.state);
+        assert_ne!(a.y, b.y);
+        // Without sensor noise neither draws: y = θ.
+        let quiet = LoopSettings {
+            sensor_noise: 0.0,
+            ..splitmix
+        };
+        let c = noisy_block(&quiet);
+        assert_eq!((c.y, c.noise), (c.state.theta, Bits([0; 16])));
     }
 
     #[test]

@@ -48,9 +48,11 @@ fn varied(control: Control) -> EnvConfig {
     }
 }
 
-/// `config` with its Ornstein–Uhlenbeck noise drawn from `generator`.
+/// `config` with its Ornstein–Uhlenbeck noise and its sensor noise drawn
+/// from `generator`.
 fn with_noise(mut config: EnvConfig, generator: NoiseGenerator) -> EnvConfig {
     config.disturbance.set_noise_generator(generator);
+    config.sensor_noise_generator = generator;
     config
 }
 
@@ -223,6 +225,8 @@ fn assert_zero_residual_matches_evaluate(config: EnvConfig, baseline: BaselineCo
         scenario: config.scenario(),
         duration: config.duration,
         seed: 0,
+        sensor_noise: config.sensor_noise,
+        sensor_noise_generator: config.sensor_noise_generator,
         ..Default::default()
     })
     .unwrap();
@@ -261,6 +265,20 @@ fn residual_with_zero_action_reproduces_evaluate() {
         ..EnvConfig::paper(Control::Residual)
     };
     assert_zero_residual_matches_evaluate(config, BaselineConfig::default());
+}
+
+#[test]
+fn sensor_noise_from_either_generator_reproduces_evaluate() {
+    for generator in [NoiseGenerator::Chacha8, NoiseGenerator::Splitmix] {
+        let config = EnvConfig {
+            duration: 0.5,
+            frame_skip: 50,
+            sensor_noise: 1e-3,
+            sensor_noise_generator: generator,
+            ..EnvConfig::paper(Control::Residual)
+        };
+        assert_zero_residual_matches_evaluate(config, BaselineConfig::default());
+    }
 }
 
 #[test]

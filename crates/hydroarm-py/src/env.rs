@@ -190,7 +190,8 @@ impl PyEvaluation {
 
 /// Runs the baseline `baseline` closed loop; `patch_json` overrides fields of
 /// the evaluation config (`scenario`, `plant`, `dt_ctrl`, `duration`, `seed`,
-/// `sensor_noise`, `n_sub`, `initial_state`, and `baseline` fields).
+/// `sensor_noise`, `sensor_noise_generator`, `n_sub`, `initial_state`, and
+/// `baseline` fields).
 #[pyfunction]
 #[pyo3(signature = (baseline, patch_json = "{}"))]
 fn evaluate(py: Python<'_>, baseline: &str, patch_json: &str) -> PyResult<PyEvaluation> {

@@ -61,6 +61,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     disturbance: Mapping[str, Any]
     current: Mapping[str, Any]
     sensor_noise: float
+    sensor_noise_generator: Literal["chacha8", "splitmix"]
     continuous_disturbance: bool
     plant: PlantParams | Mapping[str, Any]
     nominal: PlantParams | Mapping[str, Any]

@@ -111,7 +111,7 @@ pub struct EnvSnapshot {
 /// The first bytes of a serialised [`EnvSnapshot`].
 const SNAPSHOT_MAGIC: [u8; 4] = *b"HYAS";
 /// The layout version of [`EnvSnapshot`]; restoring another is an error.
-const SNAPSHOT_FORMAT: u32 = 4;
+const SNAPSHOT_FORMAT: u32 = 5;
 
 impl EnvSnapshot {
     /// The snapshot as bytes (postcard), for pickling and files.
@@ -181,6 +181,7 @@ impl VecEnv {
             config.dt_ctrl,
             config.n_sub,
             config.sensor_noise,
+            config.sensor_noise_generator,
             config.continuous_disturbance,
             &placeholder,
         )?;
