@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -142,7 +142,7 @@ def evaluate(
     nominal: PlantParams | Mapping[str, Any] | None = None,
     *,
     sensor_noise: float = 0.0,
-    sensor_noise_generator: str = "chacha8",
+    sensor_noise_generator: Literal["chacha8", "splitmix"] | None = None,
     n_sub: int = 1,
     initial_state: Sequence[float] | None = None,
     continuous_disturbance: bool = False,
@@ -165,7 +165,8 @@ def evaluate(
         sensor_noise: standard deviation of the noise on the measured angles (rad).
         sensor_noise_generator: the generator of its Gaussian draws,
             ``"chacha8"`` (from the seed's stream) or ``"splitmix"`` (a
-            splitmix64 state seeded from it; docs/model.md §8).
+            splitmix64 state seeded from it); default: the native
+            configuration's, ``"chacha8"`` (docs/model.md §8).
         n_sub: RK4 steps of the plant per control period.
         initial_state: ``[θ1, θ2, θ̇1, θ̇2]`` at ``t = 0`` (default zeros).
         continuous_disturbance: evaluate the disturbance at the RK4 stage times
@@ -210,10 +211,11 @@ def evaluate(
         "duration": duration,
         "seed": seed,
         "sensor_noise": sensor_noise,
-        "sensor_noise_generator": sensor_noise_generator,
         "n_sub": n_sub,
         "continuous_disturbance": continuous_disturbance,
     }
+    if sensor_noise_generator is not None:
+        patch["sensor_noise_generator"] = sensor_noise_generator
     if initial_state is not None:
         patch["initial_state"] = [float(v) for v in initial_state]
     if recovery is not None:

@@ -721,11 +721,15 @@ mod tests {
         assert_eq!(block.noise.0[3], held);
         assert_eq!([block.y[0].0[3], block.y[1].0[3]], held_y);
         // 4000 ticks × 14 lanes × 2 joints: the mean within 4 standard
-        // errors of 0, the variance of 1, successive draws uncorrelated.
+        // errors of 0, the variance of 1, and a lane's draws for one joint
+        // at successive ticks (28 apart in `z`) uncorrelated, which they
+        // would not be if a lane's state did not advance.
         let n = z.len() as f64;
         let mean = z.iter().sum::<f64>() / n;
         let var = z.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
-        let lag = z.windows(3).map(|w| w[0] * w[2]).sum::<f64>() / (n - 2.0);
+        let stride = 2 * 14;
+        let lag =
+            z.iter().zip(&z[stride..]).map(|(a, b)| a * b).sum::<f64>() / (z.len() - stride) as f64;
         let bound = 4.0 / n.sqrt();
         assert!(mean.abs() < bound, "mean {mean}");
         assert!((var - 1.0).abs() < 4.0 * (2.0 / n).sqrt(), "variance {var}");
