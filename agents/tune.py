@@ -49,11 +49,13 @@ if __package__ in (None, ""):
 
 from agents.common import (
     ConfigKeyError,
+    add_key_value_option,
     check_keys,
     deep_merge,
     load_yaml,
     mean_ci,
     native_patch,
+    parse_kwargs,
     run_episodes,
     set_dotted,
     zero_policy,
@@ -678,13 +680,18 @@ def paper_sample() -> dict[str, Any]:
 
 
 def episode_figures(
-    scenario_set: str, baseline: str, params: Mapping[str, Any], seeds: Sequence[int]
+    scenario_set: str,
+    baseline: str,
+    params: Mapping[str, Any],
+    seeds: Sequence[int],
+    overrides: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Mean |e| (both joints), energy (both joints) and divergences of ``baseline``
-    with ``params`` on ``seeds`` of ``scenario_set``, each a native-batch episode."""
+    with ``params`` on ``seeds`` of ``scenario_set`` (its keywords merged with
+    ``overrides``), each a native-batch episode."""
     from agents.evaluate import set_kwargs
 
-    env_id, kwargs = set_kwargs(scenario_set)
+    env_id, kwargs = set_kwargs(scenario_set, overrides)
     kwargs = {**kwargs, **params, "control": "residual", "baseline": baseline}
     eps = run_episodes(env_id, kwargs, zero_policy, seeds, batch=max(len(seeds), 1))
     errors = [float(np.mean(e.metrics["tracking_mean_abs"])) for e in eps]
@@ -727,12 +734,13 @@ def gains_trial(
     seeds: list[int],
     objective: str,
     energy_limit: float,
+    overrides: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One gains trial: ``episode_figures`` of the sampled parameters, and the objective."""
     start = time.perf_counter()
     params = gain_params(sample, _controller_defaults())
     try:
-        figures = episode_figures(scenario_set, baseline, params, seeds)
+        figures = episode_figures(scenario_set, baseline, params, seeds, overrides)
     except Exception as exc:  # an invalid combination: refused, not a crash
         figures = {
             "mean_abs_error": math.nan,
@@ -832,9 +840,11 @@ def run_gains(
     address: str | None = None,
     seed: int = 0,
     concurrency: int | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Tunes ``baseline``'s parameters on ``scenario_set``; writes ``best.yml``,
-    ``trials.csv`` and ``pareto.png`` in ``out``; returns the best entry."""
+    """Tunes ``baseline``'s parameters on ``scenario_set`` (its keywords merged
+    with ``env_kwargs``); writes ``best.yml``, ``trials.csv`` and ``pareto.png``
+    in ``out``; returns the best entry."""
     import yaml  # type: ignore[import-untyped]
     from ray import tune
     from ray.tune.search import ConcurrencyLimiter
@@ -855,7 +865,11 @@ def run_gains(
     out = out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     seeds = [TUNING_SEED + k for k in range(episodes)]
-    untuned = episode_figures(scenario_set, baseline, _controller_defaults(), seeds)
+    overrides = dict(env_kwargs or {})
+    tuned_keys = sorted(set(overrides) & set(_controller_defaults()))
+    if tuned_keys:
+        raise SweepError(f"--env-kwargs {tuned_keys[0]}: a tuned parameter, not a scenario keyword")
+    untuned = episode_figures(scenario_set, baseline, _controller_defaults(), seeds, overrides)
     ray_setup.init(address)
     import agents.tune as module  # by reference, so workers import it from py_modules
 
@@ -879,6 +893,7 @@ def run_gains(
             seeds=seeds,
             objective=objective,
             energy_limit=untuned["energy"],
+            overrides=overrides,
         ),
         {"cpu": 1},
     )
@@ -935,6 +950,7 @@ def run_gains(
             "name": f"tuned-{baseline}",
             "baseline": baseline,
             "set": scenario_set,
+            **({"env_kwargs": overrides} if overrides else {}),
             "objective": objective,
             "feasible": bool(best_row["feasible"]),
             "tuning_seeds": [seeds[0], seeds[-1]],
@@ -984,6 +1000,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     g.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS or local)")
     g.add_argument("--seed", type=int, default=0, help="seed of the TPE sampler")
     g.add_argument("--concurrency", type=int, help="trials at a time (default: the CPUs)")
+    add_key_value_option(
+        g, "--env-kwargs", "override the set's environment keywords (e.g. ou_generator=splitmix)"
+    )
     return p.parse_args(argv)
 
 
@@ -1001,6 +1020,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 flush=True,
             )
         else:
+            try:
+                env_kwargs = parse_kwargs(args.env_kwargs)
+            except ValueError as exc:
+                raise SweepError(f"--env-kwargs: {exc}") from exc
             best = run_gains(
                 args.scenario_set,
                 args.baseline,
@@ -1011,6 +1034,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 address=args.address,
                 seed=args.seed,
                 concurrency=args.concurrency,
+                env_kwargs=env_kwargs,
             )
             print(f"[tune] best: {json.dumps(best.get('metrics'))}; {args.out / 'best.yml'}")
     except (SweepError, AddressError) as exc:

@@ -176,6 +176,30 @@ def test_baseline_rows_equal_evaluate_for_the_same_seeds(scenario_set: str) -> N
         assert diverged > 0, "an early-terminated episode is compared too"
 
 
+def test_a_baseline_row_equals_evaluate_with_either_noises_generator() -> None:
+    # The reference run takes the environment's generator of the
+    # Ornstein–Uhlenbeck terms.
+    metrics = {}
+    for generator in ("chacha8", "splitmix"):
+        overrides = {"duration": DURATION, "ou_generator": generator}
+        (ep,) = agents_evaluate.run_set(
+            "tracking",
+            agents_evaluate.zero_policy,
+            1,
+            11,
+            control="residual",
+            agent_kwargs={"baseline": "fteso-gftsmc"},
+            overrides=overrides,
+        )
+        ref = agents_evaluate.evaluate_reference(
+            "tracking", "fteso-gftsmc", ep.seed, overrides, ep.samples
+        )
+        for metric, want in ref.items():
+            np.testing.assert_allclose(ep.metrics[metric], want, rtol=1e-12, err_msg=metric)
+        metrics[generator] = ep.metrics["tracking_mean_abs"]
+    assert metrics["chacha8"] != metrics["splitmix"]
+
+
 def test_evaluate_policy_runs_any_callable() -> None:
     def zero(obs: Any) -> Any:
         assert obs.shape == (22,)

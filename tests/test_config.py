@@ -154,6 +154,36 @@ def test_native_batch_steps_as_the_environments() -> None:
     assert json.loads(batch.config) == singles[0].config | {"autoreset": "next_step"}
 
 
+def test_ou_generator_draws_the_default_scenarios_noise() -> None:
+    # ou_generator="splitmix" is the default scenario with its noise term's
+    # generator set: the same bits, and other noise than the default's.
+    disturbance = default_config("tracking")["disturbance"]
+    kinds = [term["kind"] for term in disturbance["terms"]]
+    assert kinds.count("ornstein_uhlenbeck") == 1
+    for term in disturbance["terms"]:
+        if term["kind"] == "ornstein_uhlenbeck":
+            term["generator"] = "splitmix"
+
+    def rollout(**kwargs: Any) -> np.ndarray:
+        batch = native_batch(3, "tracking", duration=0.2, control="residual", **kwargs)
+        batch.reset(seeds=[5, 6, 7])
+        out = NativeOutputs.of(batch)
+        rows = []
+        for _ in range(batch.episode_steps):
+            batch.step(np.zeros((3, 2)))
+            rows.append(out.obs.copy())
+        return np.stack(rows)
+
+    splitmix = rollout(ou_generator="splitmix")
+    np.testing.assert_array_equal(rollout(disturbance=disturbance), splitmix)
+    assert not np.array_equal(rollout(), splitmix)
+    np.testing.assert_array_equal(rollout(ou_generator="chacha8"), rollout())
+    assert json.loads(native_batch(1, ou_generator="splitmix").config)["ou_generator"] == "splitmix"
+    assert default_config()["ou_generator"] is None
+    with pytest.raises(ConfigError, match="ou_generator"):
+        native_batch(1, ou_generator="pcg64")
+
+
 def test_native_batch_takes_the_autoreset_field() -> None:
     batch = native_batch(1, "paper", duration=0.02, autoreset="same_step")
     assert json.loads(batch.config)["autoreset"] == "same_step"

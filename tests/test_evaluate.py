@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -95,6 +96,30 @@ def test_the_sensor_noise_generator_gives_its_own_reproducible_noise() -> None:
     np.testing.assert_array_equal(theta("splitmix", 0.0), theta("chacha8", 0.0))
 
 
+def test_ou_generator_sets_every_ornstein_uhlenbeck_terms_generator() -> None:
+    def run(disturbance_generator: str, **kwargs: Any) -> np.ndarray:
+        noise = {"kind": "ornstein_uhlenbeck", "generator": disturbance_generator}
+        gust = {"kind": "ornstein_uhlenbeck", "sigma": [0.2, 0.2], "generator": "chacha8"}
+        scenario = {"disturbance": {"kind": "sum", "terms": [{"kind": "sines"}, noise]}}
+        current = {"kind": "sum", "terms": [{"kind": "constant", "speed": [0.5, 0.5]}, gust]}
+        result = hydroarm.evaluate(
+            scenario=scenario, current=current, duration=0.3, seed=4, **kwargs
+        )
+        return np.concatenate([result.traces["d"], result.traces["current"]], axis=1)
+
+    chacha = run("chacha8")
+    # Unset, each term keeps its own; set, it overrides the disturbance's
+    # term and the current's.
+    np.testing.assert_array_equal(run("chacha8", ou_generator="chacha8"), chacha)
+    np.testing.assert_array_equal(run("splitmix", ou_generator="chacha8"), chacha)
+    splitmix = run("chacha8", ou_generator="splitmix")
+    assert not np.array_equal(splitmix, chacha)
+    np.testing.assert_array_equal(run("splitmix", ou_generator="splitmix"), splitmix)
+    # The current's gusts are the override's too, not only the disturbance's.
+    only_disturbance = run("splitmix")
+    assert not np.array_equal(only_disturbance, splitmix)
+
+
 def test_options_model_mismatch_and_scenarios_change_the_run() -> None:
     base = hydroarm.evaluate(duration=0.5).traces["theta"]
     variants = [
@@ -127,6 +152,7 @@ def test_options_model_mismatch_and_scenarios_change_the_run() -> None:
         (lambda: hydroarm.evaluate(observer_params={"k9": 1.0}), "k9"),
         (lambda: hydroarm.evaluate(scenario="storm"), "scenario"),
         (lambda: hydroarm.evaluate(sensor_noise_generator="pcg64"), "pcg64"),
+        (lambda: hydroarm.evaluate(ou_generator="pcg64"), "ou_generator"),
         (
             lambda: hydroarm.evaluate(scenario={"reference": {"kind": "zigzag"}}),
             "zigzag",

@@ -286,6 +286,28 @@ def test_gains_tuning_writes_best_trials_and_the_pareto_plot(tmp_path: Path) -> 
         agents_evaluate.check_disjoint([tuned], agents_tune.TUNING_SEED - 1, 5)
 
 
+def test_gains_tuning_merges_its_env_kwargs_into_the_sets(tmp_path: Path) -> None:
+    params = agents_tune._controller_defaults()
+    seeds = [agents_tune.TUNING_SEED, agents_tune.TUNING_SEED + 1]
+
+    def figures(**overrides: Any) -> dict[str, Any]:
+        return agents_tune.episode_figures(
+            "hard", "fteso-gftsmc", params, seeds, {"duration": 0.3, **overrides}
+        )
+
+    base = figures()
+    assert figures() == base
+    assert figures(ou_generator="splitmix")["mean_abs_error"] != base["mean_abs_error"]
+    assert figures(ou_generator="chacha8") == base
+    # A tuned parameter cannot be fixed from the command line: refused before Ray starts.
+    with pytest.raises(agents_tune.SweepError, match="law_params"):
+        agents_tune.run_gains(
+            "hard", "fteso-gftsmc", 1, 1, tmp_path, env_kwargs={"law_params": {"p": 7}}
+        )
+    res = _tune("gains", "--set", "hard", "--out", str(tmp_path), "--env-kwargs", "ou_generator")
+    assert res.returncode == 2 and "--env-kwargs" in res.stderr
+
+
 def test_pareto_front_keeps_only_undominated_points() -> None:
     pts = [(1.0, 5.0), (2.0, 2.0), (3.0, 3.0), (0.5, 9.0), (2.0, 2.5), (4.0, 1.0)]
     assert agents_tune.pareto_front(pts) == [3, 0, 1, 5]

@@ -141,6 +141,7 @@ def evaluate(
     plant: PlantParams | Mapping[str, Any] | None = None,
     nominal: PlantParams | Mapping[str, Any] | None = None,
     *,
+    ou_generator: Literal["chacha8", "splitmix"] | None = None,
     sensor_noise: float = 0.0,
     sensor_noise_generator: Literal["chacha8", "splitmix"] | None = None,
     n_sub: int = 1,
@@ -156,6 +157,10 @@ def evaluate(
     Args:
         config: a name from :func:`list_baselines`, e.g. ``"fteso-gftsmc"``.
         scenario: ``"paper"`` or a scenario mapping (see :func:`scenario_config`).
+        ou_generator: the generator of every Ornstein–Uhlenbeck term of the
+            scenario's disturbance and current, ``"chacha8"`` or
+            ``"splitmix"`` (docs/model.md §8); default: each term's own
+            ``generator``.
         dt_ctrl: control period (s); the paper's rate is 1e-4.
         duration: length of the run (s).
         seed: seed of the scenario's random draws and of the sensor noise.
@@ -214,6 +219,8 @@ def evaluate(
         "n_sub": n_sub,
         "continuous_disturbance": continuous_disturbance,
     }
+    if ou_generator is not None:
+        patch["ou_generator"] = ou_generator
     if sensor_noise_generator is not None:
         patch["sensor_noise_generator"] = sensor_noise_generator
     if initial_state is not None:

@@ -287,6 +287,10 @@ pub struct EnvConfig {
     pub disturbance: DisturbanceConfig,
     /// The ocean current (docs/model.md §4.3); still water by default.
     pub current: CurrentConfig,
+    /// The generator of every Ornstein–Uhlenbeck term of `disturbance` and
+    /// `current` (docs/model.md §8); unset (the default), each term keeps
+    /// its own `generator`.
+    pub ou_generator: Option<NoiseGenerator>,
     /// Standard deviation of the sensor noise on θ (rad).
     pub sensor_noise: f64,
     /// The generator of the sensor noise's Gaussian draws (docs/model.md §8).
@@ -343,6 +347,7 @@ impl Default for EnvConfig {
             reference: scenario.reference,
             disturbance: scenario.disturbance,
             current: scenario.current,
+            ou_generator: None,
             sensor_noise: 0.0,
             sensor_noise_generator: NoiseGenerator::default(),
             continuous_disturbance: false,
@@ -406,12 +411,17 @@ impl EnvConfig {
         Ok(b)
     }
 
-    /// The scenario configuration.
+    /// The scenario configuration, its Ornstein–Uhlenbeck terms drawing
+    /// from `ou_generator` where that is set.
     pub fn scenario(&self) -> ScenarioConfig {
-        ScenarioConfig {
+        let scenario = ScenarioConfig {
             reference: self.reference.clone(),
             disturbance: self.disturbance.clone(),
             current: self.current.clone(),
+        };
+        match self.ou_generator {
+            Some(generator) => scenario.with_noise_generator(generator),
+            None => scenario,
         }
     }
 

@@ -30,6 +30,9 @@ pub struct EvaluateConfig {
     pub baseline: BaselineConfig,
     /// Reference and disturbance.
     pub scenario: ScenarioConfig,
+    /// The generator of every Ornstein–Uhlenbeck term of the scenario
+    /// (docs/model.md §8); unset (the default), each term keeps its own.
+    pub ou_generator: Option<NoiseGenerator>,
     /// The true plant.
     pub plant: PlantParams,
     /// Control period (s).
@@ -62,6 +65,7 @@ impl Default for EvaluateConfig {
         Self {
             baseline: BaselineConfig::default(),
             scenario: ScenarioConfig::paper(),
+            ou_generator: None,
             plant: PlantParams::default(),
             dt_ctrl: 1e-4,
             n_sub: 1,
@@ -81,6 +85,15 @@ impl EvaluateConfig {
     /// Number of control periods; the run has `ticks() + 1` samples, `t = T` included.
     pub fn ticks(&self) -> u64 {
         (self.duration / self.dt_ctrl).round() as u64
+    }
+
+    /// The scenario, its Ornstein–Uhlenbeck terms drawing from
+    /// `ou_generator` where that is set.
+    pub fn scenario(&self) -> ScenarioConfig {
+        match self.ou_generator {
+            Some(generator) => self.scenario.clone().with_noise_generator(generator),
+            None => self.scenario.clone(),
+        }
     }
 
     /// Checks the run's own fields (the parts are checked when built).
@@ -351,7 +364,7 @@ pub fn evaluate(config: &EvaluateConfig) -> Result<Evaluation> {
     let baseline = Baseline::new(config.baseline)?;
     let plant = Plant::new(config.plant)?;
     let mut rng = stream_rng(config.seed, 0);
-    let mut scenario = Scenario::new(&config.scenario, config.duration, &mut rng)?;
+    let mut scenario = Scenario::new(&config.scenario(), config.duration, &mut rng)?;
     let settings = LoopSettings::new(
         config.dt_ctrl,
         config.n_sub,
@@ -453,6 +466,30 @@ mod tests {
     use super::*;
     use hydroarm_control::ObserverParams;
     use hydroarm_scenario::{DisturbanceConfig, ImpulsesConfig};
+
+    #[test]
+    fn ou_generator_sets_the_scenarios_noise_and_the_environments() {
+        let tracking = ScenarioConfig::random_tracking();
+        let unset = EvaluateConfig {
+            scenario: tracking.clone(),
+            ..Default::default()
+        };
+        assert_eq!(unset.scenario(), tracking);
+        let splitmix = EvaluateConfig {
+            ou_generator: Some(NoiseGenerator::Splitmix),
+            ..unset.clone()
+        };
+        let want = tracking.clone().with_noise_generator(NoiseGenerator::Splitmix);
+        assert_eq!(splitmix.scenario(), want);
+        assert_ne!(splitmix.scenario(), unset.scenario());
+        // The environment's configuration applies it the same way.
+        let env = crate::EnvConfig {
+            ou_generator: Some(NoiseGenerator::Splitmix),
+            ..Default::default()
+        };
+        assert_eq!(env.scenario(), want);
+        assert_eq!(crate::EnvConfig::default().scenario(), tracking);
+    }
 
     #[test]
     fn a_diverging_run_stops_with_a_flag_and_trimmed_finite_traces() {

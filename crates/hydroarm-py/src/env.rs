@@ -189,8 +189,9 @@ impl PyEvaluation {
 }
 
 /// Runs the baseline `baseline` closed loop; `patch_json` overrides fields of
-/// the evaluation config (`scenario`, `plant`, `dt_ctrl`, `duration`, `seed`,
-/// `sensor_noise`, `sensor_noise_generator`, `n_sub`, `initial_state`, and
+/// the evaluation config (`scenario`, `ou_generator`, `plant`, `dt_ctrl`,
+/// `duration`, `seed`, `sensor_noise`, `sensor_noise_generator`, `n_sub`,
+/// `initial_state`, and
 /// `baseline` fields).
 #[pyfunction]
 #[pyo3(signature = (baseline, patch_json = "{}"))]

@@ -237,6 +237,67 @@ mod tests {
         assert!(ra.iter().zip(&rb).any(|(x, y)| x.0 != y.0));
     }
 
+    /// Per joint: the mean and variance of the disturbance and the variance
+    /// of its 10 ms increments, over `seeds` rollouts of `config`.
+    fn disturbance_moments(config: &ScenarioConfig, seeds: u64) -> [[f64; 3]; 2] {
+        let (mut sum, mut square, mut step) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let (mut n, mut steps) = (0.0, 0.0);
+        for seed in 0..seeds {
+            let d: Vec<Vector2<f64>> = rollout(config, seed, 0).iter().map(|x| x.1).collect();
+            for j in 0..2 {
+                sum[j] += d.iter().map(|x| x[j]).sum::<f64>();
+                square[j] += d.iter().map(|x| x[j] * x[j]).sum::<f64>();
+                step[j] += d
+                    .windows(2)
+                    .map(|w| (w[1][j] - w[0][j]).powi(2))
+                    .sum::<f64>();
+            }
+            n += d.len() as f64;
+            steps += (d.len() - 1) as f64;
+        }
+        [0, 1].map(|j| {
+            let mean = sum[j] / n;
+            [mean, square[j] / n - mean * mean, step[j] / steps]
+        })
+    }
+
+    #[test]
+    fn the_generators_give_the_tracking_scenarios_the_same_moments() {
+        // The same seeds under either noise generator: the same references,
+        // other noise, and the same distribution of the disturbance. Its
+        // variance is about 1.9 N·m² (the sines' share ~1.6, the noise's
+        // 0.25); the 10 ms increments' (~0.031) is mostly the noise's, so a
+        // noise σ off by 1 % would move it by about 1.6 %.
+        let chacha =
+            ScenarioConfig::random_tracking().with_noise_generator(NoiseGenerator::Chacha8);
+        let splitmix = chacha
+            .clone()
+            .with_noise_generator(NoiseGenerator::Splitmix);
+        let (a, b) = (rollout(&chacha, 7, 0), rollout(&splitmix, 7, 0));
+        assert!(a.iter().zip(&b).all(|(x, y)| x.0 == y.0), "the references");
+        assert!(a.iter().zip(&b).all(|(x, y)| x.1 != y.1), "the noise");
+        let (a, b) = (
+            disturbance_moments(&chacha, 200),
+            disturbance_moments(&splitmix, 200),
+        );
+        for j in 0..2 {
+            let [(mean_a, mean_b), (var_a, var_b), (step_a, step_b)] =
+                [0, 1, 2].map(|k| (a[j][k], b[j][k]));
+            assert!(
+                (mean_a - mean_b).abs() < 0.02,
+                "{j}: means {mean_a} {mean_b}"
+            );
+            assert!(
+                (var_a / var_b - 1.0).abs() < 0.005,
+                "{j}: variances {var_a} {var_b}"
+            );
+            assert!(
+                (step_a / step_b - 1.0).abs() < 0.01,
+                "{j}: increments {step_a} {step_b}"
+            );
+        }
+    }
+
     #[test]
     fn json_round_trip_and_errors() {
         for c in [ScenarioConfig::paper(), ScenarioConfig::random_tracking()] {

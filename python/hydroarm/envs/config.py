@@ -60,6 +60,7 @@ class EnvConfigKwargs(TypedDict, total=False):
     reference: Mapping[str, Any]
     disturbance: Mapping[str, Any]
     current: Mapping[str, Any]
+    ou_generator: Literal["chacha8", "splitmix"] | None
     sensor_noise: float
     sensor_noise_generator: Literal["chacha8", "splitmix"]
     continuous_disturbance: bool
