@@ -2,7 +2,7 @@
 # docs/model.md §12.2) on the `hard` scenario set's distribution
 # (agents/evaluate.py): true cd, cm within ±30 % of 1.2 and 1.0, payload
 # 0-0.5 kg, sensor noise 1e-4 rad. The base gains are the tuned ones
-# (agents/tuned/fteso-gftsmc_hard/best.yml), so a zero action is the tuned
+# (agents/tuned/fteso-gftsmc_hard_chacha8/best.yml), so a zero action is the tuned
 # controller; each step the action scales the observer's bandwidth and the
 # law's k1, psi and varpi per joint by a factor in [1/4, 4]. The power term
 # (w_p = 0.1 per W) prices the energy beside the tracking error.

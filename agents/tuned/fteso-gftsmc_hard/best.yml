@@ -1,6 +1,9 @@
 name: tuned-fteso-gftsmc
 baseline: fteso-gftsmc
 set: hard
+env_kwargs:
+  ou_generator: splitmix
+  sensor_noise_generator: splitmix
 objective: constrained
 feasible: true
 tuning_seeds:
@@ -15,28 +18,28 @@ params:
     eta1: 0.0001
     eta2: 0.0001
     eta3: 0.0001
-    k1: 121.63179784158905
-    k2: 5131.924937778516
-    k3: 62518.334579119706
+    k1: 172.88790749373032
+    k2: 5303.612634087342
+    k3: 60773.70634436062
   law_params:
-    epsilon: 11.535642072800888
+    epsilon: 9.106333537067906
     k1:
-    - 63.05151279115567
-    - 231.80583004964737
+    - 55.467452310099254
+    - 177.2090312083236
     k2:
-    - 20.857323157514355
-    - 81.29467501832787
+    - 19.608790534089295
+    - 49.02198361472355
     p: 7
-    psi: 7.072077150316846
+    psi: 3.3859323758882565
     q: 5
-    varpi: 70.86172157302686
+    varpi: 64.06585565214368
   limiter:
-    mu: 12424.814080744143
+    mu: 6030.894507442793
     phi_max: 50.0
   velocity: xhat1_dot
 metrics:
-  mean_abs_error: 0.0006841644463490776
-  energy: 115.71915042959974
+  mean_abs_error: 0.0006978535175150901
+  energy: 117.67441584413261
 untuned:
-  mean_abs_error: 0.0024384818255127946
-  energy: 117.85684497121493
+  mean_abs_error: 0.0025000192121938107
+  energy: 117.70245092600156
