@@ -479,7 +479,9 @@ mod tests {
             ou_generator: Some(NoiseGenerator::Splitmix),
             ..unset.clone()
         };
-        let want = tracking.clone().with_noise_generator(NoiseGenerator::Splitmix);
+        let want = tracking
+            .clone()
+            .with_noise_generator(NoiseGenerator::Splitmix);
         assert_eq!(splitmix.scenario(), want);
         assert_ne!(splitmix.scenario(), unset.scenario());
         // The environment's configuration applies it the same way.
