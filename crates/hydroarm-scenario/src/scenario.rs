@@ -265,8 +265,9 @@ mod tests {
     fn the_generators_give_the_tracking_scenarios_the_same_moments() {
         // The same seeds under either noise generator: the same references,
         // other noise, and the same distribution of the disturbance. Its
-        // variance is about 1.9 N·m² (the sines' share ~1.6, the noise's
-        // 0.25); the 10 ms increments' (~0.031) is mostly the noise's, so a
+        // variance is about 1.7–1.9 N·m², of which the noise's is 0.25 (the
+        // rest the sines' and the contact loads'); the variance of its 10 ms
+        // increments (~0.031) is 79 % the noise's (2σ²(1 − e^(−dt/τc))), so a
         // noise σ off by 1 % would move it by about 1.6 %.
         let chacha =
             ScenarioConfig::random_tracking().with_noise_generator(NoiseGenerator::Chacha8);
