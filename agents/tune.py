@@ -862,13 +862,13 @@ def run_gains(
         raise SweepError(f"--objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
     if trials < 1 or episodes < 1:
         raise SweepError(f"--trials and --episodes must be >= 1, got {trials} and {episodes}")
-    out = out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    seeds = [TUNING_SEED + k for k in range(episodes)]
     overrides = dict(env_kwargs or {})
     tuned_keys = sorted(set(overrides) & set(_controller_defaults()))
     if tuned_keys:
         raise SweepError(f"--env-kwargs {tuned_keys[0]}: a tuned parameter, not a scenario keyword")
+    out = out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = [TUNING_SEED + k for k in range(episodes)]
     untuned = episode_figures(scenario_set, baseline, _controller_defaults(), seeds, overrides)
     ray_setup.init(address)
     import agents.tune as module  # by reference, so workers import it from py_modules

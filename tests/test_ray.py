@@ -302,8 +302,9 @@ def test_gains_tuning_merges_its_env_kwargs_into_the_sets(tmp_path: Path) -> Non
     # A tuned parameter cannot be fixed from the command line: refused before Ray starts.
     with pytest.raises(agents_tune.SweepError, match="law_params"):
         agents_tune.run_gains(
-            "hard", "fteso-gftsmc", 1, 1, tmp_path, env_kwargs={"law_params": {"p": 7}}
+            "hard", "fteso-gftsmc", 1, 1, tmp_path / "refused", env_kwargs={"law_params": {"p": 7}}
         )
+    assert not (tmp_path / "refused").exists()
     res = _tune("gains", "--set", "hard", "--out", str(tmp_path), "--env-kwargs", "ou_generator")
     assert res.returncode == 2 and "--env-kwargs" in res.stderr
 
