@@ -2,7 +2,7 @@
 # docs/model.md §12.2) on the `hard` scenario set's distribution
 # (agents/evaluate.py): true cd, cm within ±30 % of 1.2 and 1.0, payload
 # 0-0.5 kg, sensor noise 1e-4 rad. The base gains are the tuned ones
-# (agents/tuned/fteso-gftsmc_hard_chacha8/best.yml), so a zero action is the tuned
+# (agents/tuned/fteso-gftsmc_hard/best.yml), so a zero action is the tuned
 # controller; each step the action scales the observer's bandwidth and the
 # law's k1, psi and varpi per joint by a factor in [1/4, 4]. The power term
 # (w_p = 0.1 per W) prices the energy beside the tracking error.
@@ -17,14 +17,14 @@ env_kwargs:
   sensor_noise: 1.0e-4
   randomize: {cd: [0.84, 1.56], cm: [0.7, 1.3], payload_mass: [0.0, 0.5]}
   reward: {w_p: 0.1}
-  observer_params: {k1: 121.63179784158905, k2: 5131.924937778516, k3: 62518.334579119706}
+  observer_params: {k1: 172.88790749373032, k2: 5303.612634087342, k3: 60773.70634436062}
   law_params:
-    k1: [63.05151279115567, 231.80583004964737]
-    k2: [20.857323157514355, 81.29467501832787]
-    epsilon: 11.535642072800888
-    psi: 7.072077150316846
-    varpi: 70.86172157302686
-  limiter: {mu: 12424.814080744143}
+    k1: [55.467452310099254, 177.2090312083236]
+    k2: [19.608790534089295, 49.02198361472355]
+    epsilon: 9.106333537067906
+    psi: 3.3859323758882565
+    varpi: 64.06585565214368
+  limiter: {mu: 6030.894507442793}
 eval_freq: 20000
 eval_episodes: 8
 learning_rate: 3.0e-4
