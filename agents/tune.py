@@ -1001,7 +1001,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     g.add_argument("--seed", type=int, default=0, help="seed of the TPE sampler")
     g.add_argument("--concurrency", type=int, help="trials at a time (default: the CPUs)")
     add_key_value_option(
-        g, "--env-kwargs", "override the set's environment keywords (e.g. ou_generator=splitmix)"
+        g, "--env-kwargs", "override the set's environment keywords (e.g. ou_generator=chacha8)"
     )
     return p.parse_args(argv)
 

@@ -364,10 +364,11 @@ def _steps_to_end(env: Any, limit: int) -> int | None:
 @pytest.mark.parametrize("control", ["direct", "residual"])
 def test_the_per_call_episode_outlasts_the_loop(control: str) -> None:
     endless = native_batch(1, "tracking", control=control, frame_skip=1, **ENDLESS)
-    assert _steps_to_end(endless, 5_000) is None  # 50 s
+    assert _steps_to_end(endless, 20_000) is None  # 2 s of 1e-4 s ticks
     # Without the loose max_error, the zero-torque arm of the direct mode
-    # ends its episode within seconds: the loop would time its resets.
+    # ends its episode within a second (0.57 s for seed 0): the loop would
+    # time its resets.
     if control == "direct":
         loose = {k: v for k, v in ENDLESS.items() if k != "max_error"}
         default = native_batch(1, "tracking", control=control, frame_skip=1, **loose)
-        assert _steps_to_end(default, 5_000) is not None
+        assert _steps_to_end(default, 20_000) is not None

@@ -155,14 +155,16 @@ def test_native_batch_steps_as_the_environments() -> None:
 
 
 def test_ou_generator_draws_the_default_scenarios_noise() -> None:
-    # ou_generator="splitmix" is the default scenario with its noise term's
-    # generator set: the same bits, and other noise than the default's.
+    # ou_generator="chacha8" is the default scenario with its noise term's
+    # generator set: the same bits, and other noise than the default's
+    # (splitmix).
     disturbance = default_config("tracking")["disturbance"]
     kinds = [term["kind"] for term in disturbance["terms"]]
     assert kinds.count("ornstein_uhlenbeck") == 1
     for term in disturbance["terms"]:
         if term["kind"] == "ornstein_uhlenbeck":
-            term["generator"] = "splitmix"
+            assert term["generator"] == "splitmix"
+            term["generator"] = "chacha8"
 
     def rollout(**kwargs: Any) -> np.ndarray:
         batch = native_batch(3, "tracking", duration=0.2, control="residual", **kwargs)
@@ -174,10 +176,10 @@ def test_ou_generator_draws_the_default_scenarios_noise() -> None:
             rows.append(out.obs.copy())
         return np.stack(rows)
 
-    splitmix = rollout(ou_generator="splitmix")
-    np.testing.assert_array_equal(rollout(disturbance=disturbance), splitmix)
-    assert not np.array_equal(rollout(), splitmix)
-    np.testing.assert_array_equal(rollout(ou_generator="chacha8"), rollout())
+    chacha8 = rollout(ou_generator="chacha8")
+    np.testing.assert_array_equal(rollout(disturbance=disturbance), chacha8)
+    assert not np.array_equal(rollout(), chacha8)
+    np.testing.assert_array_equal(rollout(ou_generator="splitmix"), rollout())
     assert json.loads(native_batch(1, ou_generator="splitmix").config)["ou_generator"] == "splitmix"
     assert default_config()["ou_generator"] is None
     with pytest.raises(ConfigError, match="ou_generator"):

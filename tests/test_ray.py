@@ -297,8 +297,8 @@ def test_gains_tuning_merges_its_env_kwargs_into_the_sets(tmp_path: Path) -> Non
 
     base = figures()
     assert figures() == base
-    assert figures(ou_generator="splitmix")["mean_abs_error"] != base["mean_abs_error"]
-    assert figures(ou_generator="chacha8") == base
+    assert figures(ou_generator="chacha8")["mean_abs_error"] != base["mean_abs_error"]
+    assert figures(ou_generator="splitmix") == base
     # A tuned parameter cannot be fixed from the command line: refused before Ray starts.
     with pytest.raises(agents_tune.SweepError, match="law_params"):
         agents_tune.run_gains(

@@ -158,8 +158,8 @@ def evaluate(
         config: a name from :func:`list_baselines`, e.g. ``"fteso-gftsmc"``.
         scenario: ``"paper"`` or a scenario mapping (see :func:`scenario_config`).
         ou_generator: the generator of every Ornstein–Uhlenbeck term of the
-            scenario's disturbance and current, ``"chacha8"`` or
-            ``"splitmix"`` (docs/model.md §8); default: each term's own
+            scenario's disturbance and current, ``"splitmix"`` or
+            ``"chacha8"`` (docs/model.md §8); default: each term's own
             ``generator``.
         dt_ctrl: control period (s); the paper's rate is 1e-4.
         duration: length of the run (s).
@@ -169,9 +169,9 @@ def evaluate(
             different one is model mismatch.
         sensor_noise: standard deviation of the noise on the measured angles (rad).
         sensor_noise_generator: the generator of its Gaussian draws,
-            ``"chacha8"`` (from the seed's stream) or ``"splitmix"`` (a
-            splitmix64 state seeded from it); default: the native
-            configuration's, ``"chacha8"`` (docs/model.md §8).
+            ``"splitmix"`` (a splitmix64 state seeded from the seed's
+            stream) or ``"chacha8"`` (from that stream); default: the native
+            configuration's, ``"splitmix"`` (docs/model.md §8).
         n_sub: RK4 steps of the plant per control period.
         initial_state: ``[θ1, θ2, θ̇1, θ̇2]`` at ``t = 0`` (default zeros).
         continuous_disturbance: evaluate the disturbance at the RK4 stage times

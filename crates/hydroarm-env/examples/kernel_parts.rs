@@ -280,7 +280,7 @@ fn time_part(part: Part, isa: InstructionSet, config: &ScenarioConfig, rounds: u
         .map(|_| Scenario::new(config, 100.0, &mut rng).unwrap())
         .collect();
     let settings =
-        LoopSettings::new(DT, 1, 0.0, NoiseGenerator::Chacha8, false, &scenarios[0]).unwrap();
+        LoopSettings::new(DT, 1, 0.0, NoiseGenerator::default(), false, &scenarios[0]).unwrap();
     let rngs: Vec<ScenarioRng> = (0..L as u64).map(|i| stream_rng(1, i)).collect();
     (0..rounds)
         .map(|_| {

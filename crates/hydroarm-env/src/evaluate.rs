@@ -475,18 +475,18 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(unset.scenario(), tracking);
-        let splitmix = EvaluateConfig {
-            ou_generator: Some(NoiseGenerator::Splitmix),
+        let chacha8 = EvaluateConfig {
+            ou_generator: Some(NoiseGenerator::Chacha8),
             ..unset.clone()
         };
         let want = tracking
             .clone()
-            .with_noise_generator(NoiseGenerator::Splitmix);
-        assert_eq!(splitmix.scenario(), want);
-        assert_ne!(splitmix.scenario(), unset.scenario());
+            .with_noise_generator(NoiseGenerator::Chacha8);
+        assert_eq!(chacha8.scenario(), want);
+        assert_ne!(chacha8.scenario(), unset.scenario());
         // The environment's configuration applies it the same way.
         let env = crate::EnvConfig {
-            ou_generator: Some(NoiseGenerator::Splitmix),
+            ou_generator: Some(NoiseGenerator::Chacha8),
             ..Default::default()
         };
         assert_eq!(env.scenario(), want);

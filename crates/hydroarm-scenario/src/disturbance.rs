@@ -7,8 +7,8 @@
 //!   stationary standard deviation `σ`, autocorrelation `e^{−|Δt|/τc}`,
 //!   advanced by the exact transition `x ← e^{−Δt/τc} x + σ √(1 − e^{−2Δt/τc}) ξ`
 //!   between the times it is sampled at, starting from the stationary law;
-//!   its Gaussian draws `ξ` come from the ChaCha8 ziggurat or from splitmix64
-//!   Box–Muller (`generator`, [`NoiseGenerator`]).
+//!   its Gaussian draws `ξ` come from splitmix64 Box–Muller (the default) or
+//!   from the ChaCha8 ziggurat (`generator`, [`NoiseGenerator`]).
 //! - `impulses`: contact loads at the events of a Poisson process of
 //!   `rate`/s, each a step that persists (probability `step_probability`)
 //!   or a rectangular pulse of random duration, with random amplitude per
@@ -133,13 +133,13 @@ impl Default for OrnsteinUhlenbeckConfig {
 #[serde(rename_all = "snake_case")]
 pub enum NoiseGenerator {
     /// `rand_distr`'s ziggurat on a ChaCha8 stream of the noise's own: the
-    /// draws of every earlier version. A block of environments draws lane
-    /// after lane.
-    #[default]
+    /// default before `splitmix` (docs/changelog.md), kept to give those
+    /// draws back. A block of environments draws lane after lane.
     Chacha8,
     /// The Box–Muller transform of splitmix64 outputs, from a 64-bit state
     /// of the noise's own: a block of environments draws in vector
     /// registers at once, with the same bits on every instruction set.
+    #[default]
     Splitmix,
 }
 
@@ -888,7 +888,7 @@ mod tests {
     }
 
     #[test]
-    fn generators_parse_and_default_to_chacha8() {
+    fn generators_parse_and_default_to_splitmix() {
         let parse = |text: &str| serde_json::from_str::<DisturbanceConfig>(text);
         let ou = |generator| {
             DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
@@ -899,10 +899,10 @@ mod tests {
         let kind = r#""kind": "ornstein_uhlenbeck""#;
         assert_eq!(
             parse(&format!("{{{kind}}}")).unwrap(),
-            ou(NoiseGenerator::Chacha8)
+            ou(NoiseGenerator::Splitmix)
         );
-        let splitmix = format!(r#"{{{kind}, "generator": "splitmix"}}"#);
-        assert_eq!(parse(&splitmix).unwrap(), ou(NoiseGenerator::Splitmix));
+        let chacha8 = format!(r#"{{{kind}, "generator": "chacha8"}}"#);
+        assert_eq!(parse(&chacha8).unwrap(), ou(NoiseGenerator::Chacha8));
         let wrong = parse(&format!(r#"{{{kind}, "generator": "mt19937"}}"#)).unwrap_err();
         assert!(wrong.to_string().contains("mt19937"), "{wrong}");
     }

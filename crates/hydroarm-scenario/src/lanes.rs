@@ -867,12 +867,17 @@ mod tests {
 
     #[test]
     fn every_lane_gives_the_bits_and_onsets_of_its_own_scalar_disturbance() {
+        // The noise terms draw from chacha8 (lane after lane) unless
+        // `splitmix` sets them.
         let ScenarioConfig {
             disturbance: tracking,
             ..
-        } = ScenarioConfig::random_tracking();
+        } = ScenarioConfig::random_tracking().with_noise_generator(NoiseGenerator::Chacha8);
         let sum = |terms: Vec<DisturbanceConfig>| DisturbanceConfig::Sum { terms };
-        let ou = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig::default());
+        let ou = DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
+            generator: NoiseGenerator::Chacha8,
+            ..OrnsteinUhlenbeckConfig::default()
+        });
         // (disturbance, whether the terms go in lanes, the impulse term's index)
         let sines = |count| {
             DisturbanceConfig::Sines(SinesConfig {

@@ -64,7 +64,7 @@ impl ScenarioConfig {
                     DisturbanceConfig::OrnsteinUhlenbeck(OrnsteinUhlenbeckConfig {
                         sigma: [0.5, 0.5],
                         tau_c: 0.2,
-                        generator: NoiseGenerator::Chacha8,
+                        generator: NoiseGenerator::default(),
                     }),
                     DisturbanceConfig::Impulses(ImpulsesConfig {
                         rate: 0.1,
@@ -171,16 +171,16 @@ mod tests {
             },
             ..ScenarioConfig::random_tracking()
         }
-        .with_noise_generator(NoiseGenerator::Splitmix);
+        .with_noise_generator(NoiseGenerator::Chacha8);
         let text = serde_json::to_string(&config).unwrap();
         // The disturbance's noise and the current's gusts; nothing else changed.
         assert_eq!(
-            text.matches(r#""generator":"splitmix""#).count(),
+            text.matches(r#""generator":"chacha8""#).count(),
             2,
             "{text}"
         );
-        assert!(!text.contains("chacha8"), "{text}");
-        let back = config.with_noise_generator(NoiseGenerator::Chacha8);
+        assert!(!text.contains("splitmix"), "{text}");
+        let back = config.with_noise_generator(NoiseGenerator::Splitmix);
         assert_eq!(back.reference, ScenarioConfig::random_tracking().reference);
         assert_eq!(
             back.disturbance,

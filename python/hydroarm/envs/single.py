@@ -203,11 +203,11 @@ class TrackingEnv(_NativeBatch, gym.Env[NDArray[np.float32], NDArray[Any]]):
       ``"kind"``); ``current``: the ocean current (``"none"``, the default,
       ``"constant"``, ``"sines"``, ``"ornstein_uhlenbeck"`` or ``"sum"``, in
       m/s; drawn per episode, docs/model.md §4.3); ``ou_generator``
-      (``"chacha8"`` or ``"splitmix"``: the generator of every
+      (``"splitmix"`` or ``"chacha8"``: the generator of every
       Ornstein–Uhlenbeck term of the disturbance and the current; ``None``,
       the default, keeps each term's own ``generator``); ``sensor_noise``
-      (rad) and ``sensor_noise_generator`` (``"chacha8"``, the default, or
-      ``"splitmix"``; docs/model.md §8); ``continuous_disturbance``
+      (rad) and ``sensor_noise_generator`` (``"splitmix"``, the default, or
+      ``"chacha8"``; docs/model.md §8); ``continuous_disturbance``
       (evaluate a smooth disturbance and current at the RK4 stage times,
       default False).
     * ``plant`` (the true plant), ``nominal`` (the controller's model),
