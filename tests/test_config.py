@@ -182,6 +182,7 @@ def test_ou_generator_draws_the_default_scenarios_noise() -> None:
     np.testing.assert_array_equal(rollout(ou_generator="splitmix"), rollout())
     assert json.loads(native_batch(1, ou_generator="splitmix").config)["ou_generator"] == "splitmix"
     assert default_config()["ou_generator"] is None
+    assert default_config()["sensor_noise_generator"] == "splitmix"
     with pytest.raises(ConfigError, match="ou_generator"):
         native_batch(1, ou_generator="pcg64")
 
