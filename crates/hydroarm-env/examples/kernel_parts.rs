@@ -8,7 +8,9 @@
 //!
 //! Three kinds of rows, each the best of `rounds` (default 3), in ns per lane:
 //! - each part alone, in a loop over one block of [`BLOCK`] lanes (the
-//!   vector environment's);
+//!   vector environment's); the controller and the RK4 step in one loop
+//!   also on 4, 8 and 32 lanes and on a block of 16 stepped 4 lanes at a
+//!   time (docs/model.md §6.3, "Narrower blocks");
 //! - the tick ([`tick`]) of such a block, with the scenario's parts
 //!   added one at a time: each row is what its part adds in context;
 //! - the vector environment's step at `N = 1024`, one thread, at
@@ -23,7 +25,7 @@ use hydroarm_env::{
     Buffers, Control, EnvConfig, InstructionSet, MetricsAccumulator, MetricsLanes, RecoveryConfig,
     SampleLanes, VecEnv,
 };
-use hydroarm_numerics::{Lanes, Mask};
+use hydroarm_numerics::{Lanes, Mask, Pair};
 use hydroarm_plant::{Model, Plant, PlantParams, State, StateLanes};
 use hydroarm_scenario::{
     stream_rng, DisturbanceConfig, NoiseGenerator, ReferenceConfig, Scenario, ScenarioConfig,
@@ -50,13 +52,13 @@ struct Parts<'a> {
 type Part = fn(InstructionSet, &mut Parts<'_>, usize);
 
 /// The plant parts' starting states: each lane's arm at its own angle, moving.
-fn moving_arms() -> StateLanes<L> {
+fn moving_arms<const W: usize>() -> StateLanes<W> {
     StateLanes::from_fn(|l| State::from_array([0.1 * l as f64, 0.2, 0.5, -0.3]))
 }
 
 #[inline(always)]
 fn plant_steps(p: &mut Parts<'_>, n: usize) {
-    let mut s = moving_arms();
+    let mut s = moving_arms::<L>();
     let tau = [Lanes::splat(1.0), Lanes::splat(0.5)];
     for _ in 0..n {
         s = black_box(p.model.rk4(&s, [tau; 3], &tau, DT).0);
@@ -187,12 +189,12 @@ fn ticks(p: &mut Parts<'_>, n: usize) {
 /// One tick of the controller at fixed measurements and reference: the
 /// observer's new estimates and the applied torque.
 #[inline(always)]
-fn control_phase(
+fn control_phase<const W: usize>(
     b: &Baseline,
-    g: &GainLanes<L>,
-    x: &ObserverLanes<L>,
+    g: &GainLanes<W>,
+    x: &ObserverLanes<W>,
     k: usize,
-) -> (ObserverLanes<L>, [Lanes<L>; 2]) {
+) -> (ObserverLanes<W>, [Lanes<W>; 2]) {
     let y = [Lanes::from_fn(|l| 0.1 * l as f64), Lanes::splat(0.2)];
     let r = [
         [Lanes::splat(0.3); 2],
@@ -211,11 +213,94 @@ fn both(p: &mut Parts<'_>, n: usize) {
     let b = p.baseline;
     let g = GainLanes::splat(b.gains());
     let mut x = ObserverLanes::<L>::default();
-    let mut s = moving_arms();
+    let mut s = moving_arms::<L>();
     for k in 0..n {
         let (nx, tau) = control_phase(b, &g, &x, k);
         x = black_box(nx);
         s = black_box(p.model.rk4(&s, [tau; 3], &tau, DT).0);
+    }
+}
+
+/// [`both`] on `W` lanes, for `n · L / W` iterations so that the row is per
+/// lane as the others are: what the block's width does to the two parts.
+#[inline(always)]
+fn both_on<const W: usize>(p: &mut Parts<'_>, n: usize) {
+    let b = p.baseline;
+    let g = GainLanes::<W>::splat(b.gains());
+    let model = Model::<W>::gather(&[Plant::new(PlantParams::default()).unwrap(); W]);
+    let mut x = ObserverLanes::<W>::default();
+    let mut s = moving_arms::<W>();
+    for k in 0..n * L / W {
+        let (nx, tau) = control_phase(b, &g, &x, k);
+        x = black_box(nx);
+        s = black_box(model.rk4(&s, [tau; 3], &tau, DT).0);
+    }
+}
+
+#[inline(always)]
+fn both_on_4(p: &mut Parts<'_>, n: usize) {
+    both_on::<4>(p, n);
+}
+
+#[inline(always)]
+fn both_on_8(p: &mut Parts<'_>, n: usize) {
+    both_on::<8>(p, n);
+}
+
+#[inline(always)]
+fn both_on_32(p: &mut Parts<'_>, n: usize) {
+    both_on::<32>(p, n);
+}
+
+/// Lanes `Q·q ..` of `pair`.
+#[inline(always)]
+fn quarter(pair: &Pair<L>, q: usize) -> Pair<Q> {
+    pair.map(|v| Lanes(std::array::from_fn(|l| v.0[Q * q + l])))
+}
+
+/// Writes `part` into lanes `Q·q ..` of `pair`.
+#[inline(always)]
+fn put_quarter(pair: &mut Pair<L>, part: &Pair<Q>, q: usize) {
+    for (v, p) in pair.iter_mut().zip(part) {
+        v.0[Q * q..Q * (q + 1)].copy_from_slice(&p.0);
+    }
+}
+
+/// Lanes of the quarters of [`both_by_quarters`].
+const Q: usize = 4;
+
+/// [`both`] on a block of `L` lanes stepped `Q` lanes at a time: each
+/// quarter's state and estimates copied into `Q`-lane values, stepped, and
+/// copied back, tick after tick.
+#[inline(always)]
+fn both_by_quarters(p: &mut Parts<'_>, n: usize) {
+    let b = p.baseline;
+    let g = GainLanes::<Q>::splat(b.gains());
+    let model = Model::<Q>::gather(&[Plant::new(PlantParams::default()).unwrap(); Q]);
+    let mut x = ObserverLanes::<L>::default();
+    let mut s = moving_arms::<L>();
+    for k in 0..n {
+        for q in 0..L / Q {
+            let xq = ObserverLanes {
+                xhat1: quarter(&x.xhat1, q),
+                xhat2: quarter(&x.xhat2, q),
+                xhat3: quarter(&x.xhat3, q),
+                integral: quarter(&x.integral, q),
+            };
+            let sq = StateLanes {
+                theta: quarter(&s.theta, q),
+                theta_dot: quarter(&s.theta_dot, q),
+            };
+            let (nx, tau) = control_phase(b, &g, &xq, k);
+            let ns = model.rk4(&sq, [tau; 3], &tau, DT).0;
+            put_quarter(&mut x.xhat1, &nx.xhat1, q);
+            put_quarter(&mut x.xhat2, &nx.xhat2, q);
+            put_quarter(&mut x.xhat3, &nx.xhat3, q);
+            put_quarter(&mut x.integral, &nx.integral, q);
+            put_quarter(&mut s.theta, &ns.theta, q);
+            put_quarter(&mut s.theta_dot, &ns.theta_dot, q);
+        }
+        black_box((&mut x, &mut s));
     }
 }
 
@@ -399,6 +484,19 @@ fn main() {
             "alone: observer + law + limiter, then RK4, in one loop".into(),
             fused,
         ));
+        let widths: [(&str, Part); 4] = [
+            ("on 4 lanes", per_instruction_set!(both_on_4)),
+            ("on 8 lanes", per_instruction_set!(both_on_8)),
+            ("on 32 lanes", per_instruction_set!(both_on_32)),
+            (
+                "by quarters of the block",
+                per_instruction_set!(both_by_quarters),
+            ),
+        ];
+        rows.extend(widths.iter().map(|(name, part)| {
+            let ns = time_part(*part, isa, &defaults, rounds);
+            (format!("alone: the same loop {name}"), ns)
+        }));
         let tick: Vec<f64> = in_tick
             .iter()
             .map(|(_, config)| time_part(per_instruction_set!(ticks), isa, config, rounds))
